@@ -129,6 +129,62 @@ class CompositionParams:
 
 
 @dataclass(frozen=True)
+class BehaviourParams:
+    """Low-level behaviour layer: composition rules, refinement R1-R6 (spec §5, §9 rows 9-12)."""
+
+    time_thresh_s: float = 0.10
+    """An MC lasting >= this (s) sets the never-reset timeCheckFlag (§5.1, E-23)."""
+    adjust_lookahead_s: float = 0.1
+    """An ``a`` lasting > this (s) only looks at the next MC for its partner; shorter ones also
+    look two MCs ahead (E-24)."""
+    increase_llb: str = "PS"
+    """LLB of increase MCs: "PS" as coded since 1ff3b7f (E-25); the paper says pull ("PL")."""
+    decrease_llb: str = "PL"
+    adjust_self_pairing: bool = True
+    """The last ``a`` pairs with itself and becomes SH (E-24)."""
+    refinement_cycles: int = 5
+    length_ratio: float = 5.0
+    """R1: duration ratio to absorb, and amplitude ratio beyond which R1 stops."""
+    amp_window_align_ps_pl: float = 0.5
+    mag_window_align_ps_pl: float = 1.0
+    amp_window_ps_pl: float = 1.5
+    mag_window_ps_pl: float = 1.0
+    amp_window_fix: float = 0.75
+    mag_window_fix: float = 0.75
+    r1_mode: str = "code"
+    """"code": R1 as coded (early exits; a 0/Inf amplitude ratio, where the original hangs,
+    raises); "paper": every non-contact pair examined, 0/Inf ratios skip the pair."""
+    r5_both_orders: bool = False
+    """R5 also merges PS/PL followed by AL/SH (the paper; the code's reverse test is dead)."""
+    r6_enabled: bool = True
+    """R6 (FX next to PS/PL/AL/SH -> FX) exists only in the code."""
+
+
+@dataclass(frozen=True)
+class HLBParams:
+    """High-level behaviour layer: key LLBs per state (spec §6, §9 row 13)."""
+
+    key_llbs: tuple[tuple[str, tuple[tuple[str, tuple[str, ...]], ...]], ...] = (
+        ("Rotation", (("Fx", ("FX",)), ("My", ("FX",)))),
+        ("Snap", (("Fx", ("CT",)), ("My", ("CT",)))),
+        ("Mating", tuple((a, ("FX", "AL")) for a in AXES)),
+    )
+    """Per state: ((axis, allowed LLBs), ...); the state's HLB is 1 iff every listed axis holds
+    at least one allowed LLB in the state's interval.  Default: as coded (§6.2)."""
+    stale_state_assignment: bool = True
+    """True: the original's state indices are not reset between LLBs (E-33)."""
+
+
+PAPER_TABLE_II: tuple[tuple[str, tuple[tuple[str, tuple[str, ...]], ...]], ...] = (
+    ("Rotation", (("Fx", ("FX",)), ("Fz", ("FX",)), ("My", ("FX",)))),
+    ("Snap", (("Fx", ("CT",)), ("My", ("CT",)))
+     + tuple((a, ("AL", "FX")) for a in ("Fy", "Fz", "Mx", "Mz"))),
+    ("Mating", tuple((a, ("FX",)) for a in AXES)),
+)
+"""The paper's Table II as key-LLB rules (used by ``paper-2012``)."""
+
+
+@dataclass(frozen=True)
 class Profile:
     """All constants of one variant of the taxonomy, one parameter group per layer."""
 
@@ -136,6 +192,8 @@ class Profile:
     description: str
     primitives: PrimitiveParams = field(default_factory=PrimitiveParams)
     compositions: CompositionParams = field(default_factory=CompositionParams)
+    behaviours: BehaviourParams = field(default_factory=BehaviourParams)
+    hlb: HLBParams = field(default_factory=HLBParams)
     segments_writer_drops_first: bool = True
     """Reproduce E-1: a fresh ``Segement_<Axis>.txt`` lacks ``Iteration : 1`` (when the axis
     has more than one segment)."""
@@ -151,6 +209,8 @@ def _rcbht_2016() -> Profile:
         description="birlrobotics/RCBHT at 376737d (the Octave oracle), quirks included",
         primitives=PrimitiveParams(),
         compositions=CompositionParams(),
+        behaviours=BehaviourParams(),
+        hlb=HLBParams(),
         segments_writer_drops_first=True,
     )
 
@@ -170,6 +230,11 @@ def _paper_2012() -> Profile:
             cleanup_cycles=3,
             amplitude_context="paper-2012",
         ),
+        behaviours=BehaviourParams(
+            increase_llb="PL", decrease_llb="PS", adjust_self_pairing=False,
+            refinement_cycles=3, r1_mode="paper", r5_both_orders=True, r6_enabled=False,
+        ),
+        hlb=HLBParams(key_llbs=PAPER_TABLE_II, stale_state_assignment=False),
         segments_writer_drops_first=False,
     )
 
