@@ -1,0 +1,151 @@
+"""Named parameter profiles of the Pivot Approach: every number of pivot.md in one place.
+
+Two profiles:
+
+* ``paper`` (default) — the seed paper §III-A and code-2012 (pivot.md §5): f_ref = {10, 0,
+  0.25} N, m_ref = {0, 20, 0} N m in the sensor frame S, Approach -> Rotation on Fx > 9 N,
+  Rotation -> Snap on My > 0.60 N m, a true 2nd-order Butterworth filter (9.5 Hz at 200 Hz).
+* ``code-2016`` — the SIMULATION numbers of the authors' master HEAD (pivot.md §5 "code-2016
+  SIM"): f_ref,z = -4 N and m_ref,y = 60 N m in Rotation, joint-angle transitions, the
+  as-coded first-order filter (2.42 Hz), the Insertion and SubInsertion references.
+
+Where our physics (PyBullet, our URDF and parts, a compliant wrist) needs other numbers, the
+profile field says so in ``deviations_from_source`` with the reason; the behaviour stays the
+paper's: force/moment-driven pivoting, then the snap.
+
+Units: N, N m, rad, s, m. Wrench references are in the sensor frame S (the RARM_JOINT5 link
+frame, pivot.md §2.2): x_S ≈ up, z_S ≈ backward at the nominal attitude.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+Vec3 = tuple[float, float, float]
+Waypoint = tuple[float, float, float, float, float, float, float]  # t x y z roll pitch yaw
+
+# pivot.md §8: data/PivotApproach/HIRO/sideApproachState1.dat (code-2016, the one run).
+SIDE_APPROACH_WAYPOINTS_2016: tuple[Waypoint, ...] = (
+    (2.51, 0.326, -0.1726, 0.536, 0.000, -1.3281, 0.000),
+    (4.50, 0.331, -0.1726, 0.531, 0.000, -1.3781, 0.000),
+)
+
+# pivot.md Appendix / hiro.md §6: RARM_JOINT0..5 at t = 0 in the authors' simulation.
+INITIAL_POSTURE_SIM: tuple[float, ...] = (
+    0.0490074648916289,
+    0.021919274442720637,
+    -2.0108816089530137,
+    0.262299,
+    0.5298115503218156,
+    -0.011541986508434847,
+)
+
+# pivot.md §4.5: intended Butterworth butter(2, 0.095) and the as-coded first-order recursion.
+BUTTER2_9HZ5 = ((0.018299, 0.036598, 0.018299), (1.0, -1.58255, 0.65574))
+AS_CODED_1ST_ORDER = ((0.018299, 0.054897), (1.0, -0.92681))
+
+
+@dataclass(frozen=True)
+class StateGains:
+    """References and gains of one force/moment state (pivot.md §2.3-2.5, §5).
+
+    ``f_ref_S_N`` / ``m_ref_S_Nm``: references in the sensor frame S. ``k_force`` and
+    ``k_moment``: Jacobian-transpose gains in rad per (N m) per 5 ms cycle; the force acts on
+    shoulder/elbow joints (q0-q2) and the moment on the wrist joints (q3-q5).
+    """
+
+    f_ref_S_N: Vec3
+    m_ref_S_Nm: Vec3
+    k_force: float
+    k_moment: float
+    dominant: str = "force"  # "force": F ▷ M (ForceMomentComposition); "moment": M ▷ F
+
+
+@dataclass(frozen=True)
+class PivotProfile:
+    """All numbers of one Pivot Approach variant. Frozen; derive with :meth:`replace`."""
+
+    name: str
+    description: str
+    # -- loop, pivot.md §2.1
+    control_period_s: float = 0.005
+    # -- Approach, pivot.md §5.1, §8
+    waypoints: tuple[Waypoint, ...] = SIDE_APPROACH_WAYPOINTS_2016
+    approach_time_gate_fraction: float = 0.8  # t > 0.8 * t_last_waypoint (code-2016 ex_time[1])
+    approach_fx_threshold_N: float = 9.0  # avgSig(Fx) > 9 N, sensor frame
+    approach_timeout_s: float | None = 8.0  # auto_failure_generation flag; None = wait forever
+    # -- Rotation (π_ROT, F ▷ M), pivot.md §5.2
+    rotation: StateGains = StateGains((10.0, 0.0, 0.25), (0.0, 20.0, 0.0), 5.0e-5, 3.5e-6)
+    rotation_time_gate_s: float = 0.0  # code-2016: t > ex_time[1] = 4.50 s
+    rotation_my_threshold_Nm: float | None = 0.60  # paper: My > 0.60 N m (sensor frame)
+    rotation_q4_threshold_rad: float | None = None  # code-2016: q4 < 0.4455
+    rotation_min_time_s: float = 0.0  # minimum dwell in Rotation before its exit is tested
+    # -- Snap / compliant insertion (π_CI), pivot.md §5.3-5.4
+    snap: StateGains = StateGains((10.0, 0.0, 0.25), (0.0, 20.0, 0.0), 5.0e-5, 3.5e-6)
+    snap_drop_rate_N_per_s: float = 300.0  # snap event: filtered |F| falls faster than this
+    snap_pitch_threshold_rad: float | None = None  # code-2016: pitch_W < -1.552 (part flat)
+    snap_timeout_s: float = 6.0  # no snap event within this time -> stay, trial ends failing
+    # -- Mating (π_MAT): hold and settle, pivot.md §1.2, §1.4
+    mating_settle_s: float = 1.0  # mating2EndTime
+    # -- sensing, pivot.md §4.5-4.6
+    filter_ba: tuple[tuple[float, ...], tuple[float, ...]] = BUTTER2_9HZ5
+    force_noise_N: float = 0.0  # uniform ±, off by default (pivot.md §10.7)
+    moment_noise_Nm: float = 0.0
+    # -- safety
+    wrench_limit_N: float = 60.0  # |F| above this -> Abort
+    # -- start pose, hiro.md §6
+    initial_posture: tuple[float, ...] = INITIAL_POSTURE_SIM
+    # -- failure offsets, pivot.md §7
+    lower_z_when_dx_m: float = 0.005  # z -0.005 whenever dx > 0 ("so there is contact")
+    # -- end of the run
+    max_time_s: float = 16.0
+    deviations_from_source: tuple[str, ...] = field(default_factory=tuple)
+
+    def replace(self, **changes: object) -> PivotProfile:
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @property
+    def t_last_waypoint_s(self) -> float:
+        return float(self.waypoints[-1][0])
+
+
+PAPER = PivotProfile(
+    name="paper",
+    description=(
+        "Seed paper §III-A (= code-2012): f_ref {10,0,0.25} N, m_ref {0,20,0} N m in S, "
+        "Fx > 9 N, My > 0.60 N m, Butterworth 2nd order 9.5 Hz."
+    ),
+)
+
+CODE_2016 = PivotProfile(
+    name="code-2016",
+    description=(
+        "PivotApproach master 9f928fd SIMULATION numbers: Rotation f_ref {10,0,-4} N, "
+        "m_ref {0,60,0} N m, exit t > 4.5 s and q4 < 0.4455; Insertion f_ref {13,0.6,-3.25}, "
+        "m_ref {0,75,0}; as-coded 1st-order filter (2.42 Hz)."
+    ),
+    rotation=StateGains((10.0, 0.0, -4.0), (0.0, 60.0, 0.0), 5.0e-5, 3.5e-6),
+    rotation_time_gate_s=4.50,
+    rotation_my_threshold_Nm=None,
+    rotation_q4_threshold_rad=0.44550,
+    snap=StateGains((13.0, 0.6, -3.25), (0.0, 75.0, 0.0), 5.0e-5, 3.5e-6),
+    snap_pitch_threshold_rad=-1.552,
+    filter_ba=AS_CODED_1ST_ORDER,
+)
+
+PROFILES: dict[str, PivotProfile] = {p.name: p for p in (PAPER, CODE_2016)}
+DEFAULT_PROFILE = "paper"
+
+
+def get_profile(name: str) -> PivotProfile:
+    """The named profile; unknown names raise ``ValueError`` listing the known ones."""
+    key = name.replace("_", "-").lower()
+    if key == "code2016":
+        key = "code-2016"
+    if key not in PROFILES:
+        raise ValueError(f"profile: unknown profile {name!r}; known: {', '.join(PROFILES)}")
+    return PROFILES[key]
