@@ -1,0 +1,604 @@
+"""SnapVerifier: a calibrated success/failure model over the taxonomy features.
+
+`SnapVerifier(...).fit(trials, labels)` selects, by grouped cross-validation inside the training
+data, between an L2-regularised logistic regression and gradient-boosted trees (scikit-learn),
+calibrates the chosen model's score with Platt scaling fitted on out-of-fold scores, and refits
+it on all trials. A failed-state head (per-state prefix models, trained on the features of the
+states up to Rotation, Snap, Mating) gives the per-state success belief and names the failed
+state. `save`/`load` write plain JSON holding every learned number; predictions are always made
+from those numbers (the same code path before and after a round trip), so a loaded model gives
+bit-identical probabilities.
+
+Inputs: a trial is a `rcbht.features.TaxonomyMatrices`, or a `rcbht.trial.Trial` (the taxonomy
+is then computed with `rcbht.taxonomy.analyze`), or a trial folder path.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rcbht.features import (
+    DEFAULT_CAPS_S,
+    STATES,
+    FeatureExtractor,
+    TaxonomyMatrices,
+    feature_group,
+    feature_names,
+)
+
+FORMAT_NAME = "snapsense.rcbht.SnapVerifier"
+FORMAT_VERSION = 1
+VERIFIED_STATES: tuple[str, ...] = ("Rotation", "Snap", "Mating")
+
+
+class ModelFormatError(ValueError):
+    """A model file that is not a SnapVerifier file of a supported version (one-line message)."""
+
+
+# ---- inputs --------------------------------------------------------------------------------
+
+
+def trial_matrices(trial, profile: str | None = None) -> TaxonomyMatrices:
+    """Taxonomy matrices of one trial (TaxonomyMatrices, Trial or trial folder)."""
+    if isinstance(trial, TaxonomyMatrices):
+        return trial
+    from rcbht.features import matrices_from_taxonomy
+    from rcbht.trial import Trial, read_trial
+
+    if not isinstance(trial, Trial):
+        trial = read_trial(trial)
+    from rcbht.taxonomy import analyze  # the upper layers; imported late (optional at import)
+
+    taxonomy = analyze(trial, profile) if profile is not None else analyze(trial)
+    return matrices_from_taxonomy(taxonomy, trial.state_times_s, trial.t_end_s, trial.name)
+
+
+def parse_label(label) -> int:
+    """1 for success, 0 for failure (accepts bool/int or 'success'/'failure')."""
+    if isinstance(label, str):
+        low = label.strip().lower()
+        if low in ("success", "s", "1", "true"):
+            return 1
+        if low in ("failure", "f", "0", "false"):
+            return 0
+        raise ValueError(f"label {label!r}: expected 'success' or 'failure'")
+    return 1 if int(label) else 0
+
+
+# ---- serialisable linear and tree ensemble scorers -----------------------------------------
+
+
+def _linear_from_sklearn(scaler, lr) -> dict:
+    return {
+        "kind": "logistic_regression",
+        "mean": scaler.mean_.tolist(),
+        "scale": scaler.scale_.tolist(),
+        "coef": lr.coef_.ravel().tolist(),
+        "intercept": float(lr.intercept_[0]),
+    }
+
+
+def _gbt_from_sklearn(gbt, X: np.ndarray) -> dict:
+    trees = []
+    for est in gbt.estimators_[:, 0]:
+        t = est.tree_
+        left, right = t.children_left.copy(), t.children_right.copy()
+        leaf_val = t.value[:, 0, 0].astype(float).copy()
+        w = t.weighted_n_node_samples.astype(float)
+        node_val = leaf_val.copy()
+        # Internal node values as the weight-averaged leaf values below them, so that
+        # per-feature path contributions add up exactly to the leaf value (Saabas).
+        for node in range(t.node_count - 1, -1, -1):
+            if left[node] != -1:
+                wl, wr = w[left[node]], w[right[node]]
+                tot = wl + wr
+                node_val[node] = (
+                    (wl * node_val[left[node]] + wr * node_val[right[node]]) / tot
+                    if tot > 0 else 0.5 * (node_val[left[node]] + node_val[right[node]])
+                )
+        trees.append({
+            "left": left.tolist(),
+            "right": right.tolist(),
+            "feature": t.feature.tolist(),
+            "threshold": t.threshold.astype(float).tolist(),
+            "value": node_val.tolist(),
+        })
+    model = {"kind": "gradient_boosting", "learning_rate": float(gbt.learning_rate),
+             "init": 0.0, "trees": trees}
+    # The constant term: sklearn's decision function minus the trees' sum on one row.
+    row = X[:1]
+    model["init"] = float(gbt.decision_function(row).ravel()[0] - _gbt_raw(model, row)[0])
+    return model
+
+
+def _tree_leaves(tree: Mapping, X32: np.ndarray) -> np.ndarray:
+    left = np.asarray(tree["left"])
+    right = np.asarray(tree["right"])
+    feat = np.asarray(tree["feature"])
+    thr = np.asarray(tree["threshold"])
+    node = np.zeros(X32.shape[0], dtype=int)
+    rows = np.arange(X32.shape[0])
+    while True:
+        internal = left[node] != -1
+        if not internal.any():
+            return node
+        f = np.where(internal, feat[node], 0)
+        go_left = X32[rows, f] <= thr[node]
+        node = np.where(internal, np.where(go_left, left[node], right[node]), node)
+
+
+def _f32(X: np.ndarray) -> np.ndarray:
+    # sklearn trees compare float32 inputs against float64 thresholds.
+    return np.asarray(X, dtype=np.float32).astype(np.float64)
+
+
+def _gbt_raw(model: Mapping, X: np.ndarray) -> np.ndarray:
+    X32 = _f32(X)
+    raw = np.full(X.shape[0], float(model["init"]))
+    lr = float(model["learning_rate"])
+    for tree in model["trees"]:
+        raw += lr * np.asarray(tree["value"])[_tree_leaves(tree, X32)]
+    return raw
+
+
+def _gbt_contributions(model: Mapping, x: np.ndarray) -> np.ndarray:
+    x32 = _f32(x[None, :])[0]
+    contrib = np.zeros(x.shape[0])
+    lr = float(model["learning_rate"])
+    for tree in model["trees"]:
+        left, right, feat, thr = tree["left"], tree["right"], tree["feature"], tree["threshold"]
+        value = tree["value"]
+        node = 0
+        while left[node] != -1:
+            f = feat[node]
+            child = left[node] if x32[f] <= thr[node] else right[node]
+            contrib[f] += lr * (value[child] - value[node])
+            node = child
+    return contrib
+
+
+def score_raw(model: Mapping, X: np.ndarray) -> np.ndarray:
+    """Uncalibrated decision score (log-odds scale) of a serialised scorer."""
+    X = np.asarray(X, dtype=float)
+    if model["kind"] == "logistic_regression":
+        z = (X - np.asarray(model["mean"])) / np.asarray(model["scale"])
+        return z @ np.asarray(model["coef"]) + float(model["intercept"])
+    if model["kind"] == "gradient_boosting":
+        return _gbt_raw(model, X)
+    raise ModelFormatError(f"unknown scorer kind {model['kind']!r}")
+
+
+def score_contributions(model: Mapping, x: np.ndarray) -> np.ndarray:
+    """Per-feature additive contributions to `score_raw` of one feature vector."""
+    x = np.asarray(x, dtype=float)
+    if model["kind"] == "logistic_regression":
+        z = (x - np.asarray(model["mean"])) / np.asarray(model["scale"])
+        return z * np.asarray(model["coef"])
+    return _gbt_contributions(model, x)
+
+
+def _sigmoid(v: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(v, dtype=float)))
+
+
+def _calibrated(model: Mapping, calib: Sequence[float], X: np.ndarray) -> np.ndarray:
+    a, b = float(calib[0]), float(calib[1])
+    return _sigmoid(a * score_raw(model, X) + b)
+
+
+# ---- fitting -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One model family + hyper-parameters considered by the inner cross-validation."""
+
+    kind: str
+    params: Mapping[str, float]
+
+    @property
+    def label(self) -> str:
+        args = ",".join(f"{k}={v}" for k, v in sorted(self.params.items()))
+        return f"{self.kind}({args})"
+
+
+def _fit_scorer(cand: Candidate, X: np.ndarray, y: np.ndarray, seed: int) -> dict:
+    from sklearn.utils.class_weight import compute_sample_weight
+
+    weights = compute_sample_weight("balanced", y)
+    if cand.kind == "logistic_regression":
+        from sklearn.linear_model import LogisticRegression
+        from sklearn.preprocessing import StandardScaler
+
+        scaler = StandardScaler().fit(X)
+        scaler.scale_ = np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
+        lr = LogisticRegression(C=float(cand.params["C"]), max_iter=5000)
+        lr.fit(scaler.transform(X), y, sample_weight=weights)
+        return _linear_from_sklearn(scaler, lr)
+    if cand.kind == "gradient_boosting":
+        from sklearn.ensemble import GradientBoostingClassifier
+
+        gbt = GradientBoostingClassifier(
+            n_estimators=int(cand.params["n_estimators"]),
+            max_depth=int(cand.params["max_depth"]),
+            learning_rate=float(cand.params["learning_rate"]),
+            subsample=0.8,
+            max_features="sqrt",
+            random_state=seed,
+        )
+        gbt.fit(X, y, sample_weight=weights)
+        return _gbt_from_sklearn(gbt, X)
+    raise ValueError(f"unknown model kind {cand.kind!r}")
+
+
+def _platt(scores: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Platt scaling p = sigmoid(a·s + b), fitted on out-of-fold scores (balanced weights)."""
+    from sklearn.linear_model import LogisticRegression
+
+    if len(np.unique(y)) < 2 or np.ptp(scores) == 0:
+        return 1.0, 0.0
+    lr = LogisticRegression(C=1e4, max_iter=5000)
+    lr.fit(scores.reshape(-1, 1), y)
+    return float(lr.coef_[0, 0]), float(lr.intercept_[0])
+
+
+def _cv_splits(y: np.ndarray, groups: np.ndarray, n_splits: int, seed: int):
+    from sklearn.model_selection import StratifiedGroupKFold
+
+    n_groups_min = min(len(np.unique(groups[y == c])) for c in (0, 1))
+    k = min(n_splits, n_groups_min)
+    if k < 2:
+        return []
+    return list(StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=seed).split(
+        np.zeros(len(y)), y, groups))
+
+
+def _oof_scores(cand, X, y, splits, seed) -> np.ndarray | None:
+    oof = np.full(len(y), np.nan)
+    for train, test in splits:
+        if len(np.unique(y[train])) < 2:
+            return None
+        oof[test] = score_raw(_fit_scorer(cand, X[train], y[train], seed), X[test])
+    return oof
+
+
+def _brier(p: np.ndarray, y: np.ndarray) -> float:
+    return float(np.mean((p - y) ** 2))
+
+
+def _balanced_accuracy(pred: np.ndarray, y: np.ndarray) -> float:
+    rates = [float(np.mean(pred[y == c] == c)) for c in (0, 1) if np.any(y == c)]
+    return float(np.mean(rates)) if rates else math.nan
+
+
+class SnapVerifier:
+    """Calibrated success/failure verifier with a failed-state head (scikit-learn-like).
+
+    Hyper-parameters only in the constructor; learned state in attributes ending in `_`.
+
+    model_type: "auto" (chosen by inner grouped CV), "logistic_regression" or
+        "gradient_boosting".
+    lr_Cs: inverse L2 strengths tried for the logistic regression.
+    gbt_grid: (n_estimators, max_depth, learning_rate) triples tried for the trees.
+    inner_folds: folds of the grouped, stratified inner cross-validation (selection and the
+        out-of-fold scores the Platt calibration is fitted on).
+    caps_s: per-state window caps in s after the state's start (Mating default 2 s).
+    use_state_features: False drops the state-file feature group (leak control).
+    threshold: success iff calibrated P(success) >= threshold.
+    random_state: seed of the folds and of the trees' subsampling.
+    """
+
+    def __init__(
+        self,
+        model_type: str = "auto",
+        lr_Cs: Sequence[float] = (0.01, 0.1, 1.0),
+        gbt_grid: Sequence[Sequence[float]] = ((60, 2, 0.1), (60, 3, 0.1)),
+        inner_folds: int = 4,
+        caps_s: Mapping[str, float] | None = None,
+        use_state_features: bool = True,
+        threshold: float = 0.5,
+        random_state: int = 0,
+        profile: str | None = None,
+    ) -> None:
+        self.model_type = model_type
+        self.lr_Cs = lr_Cs
+        self.gbt_grid = gbt_grid
+        self.inner_folds = inner_folds
+        self.caps_s = caps_s
+        self.use_state_features = use_state_features
+        self.threshold = threshold
+        self.random_state = random_state
+        self.profile = profile
+
+    # -- helpers
+    def get_params(self) -> dict:
+        return {
+            "model_type": self.model_type,
+            "lr_Cs": [float(c) for c in self.lr_Cs],
+            "gbt_grid": [[float(v) for v in g] for g in self.gbt_grid],
+            "inner_folds": int(self.inner_folds),
+            "caps_s": dict(self.caps_s) if self.caps_s else None,
+            "use_state_features": bool(self.use_state_features),
+            "threshold": float(self.threshold),
+            "random_state": int(self.random_state),
+            "profile": self.profile,
+        }
+
+    def _extractor(self) -> FeatureExtractor:
+        return FeatureExtractor(caps_s={**DEFAULT_CAPS_S, **(self.caps_s or {})})
+
+    def _columns(self) -> np.ndarray:
+        names = feature_names()
+        keep = [self.use_state_features or feature_group(n) != "state_file" for n in names]
+        return np.flatnonzero(keep)
+
+    def _candidates(self) -> list[Candidate]:
+        cands: list[Candidate] = []
+        if self.model_type in ("auto", "logistic_regression"):
+            cands += [Candidate("logistic_regression", {"C": float(c)}) for c in self.lr_Cs]
+        if self.model_type in ("auto", "gradient_boosting"):
+            cands += [
+                Candidate("gradient_boosting", {"n_estimators": int(n), "max_depth": int(d),
+                                                "learning_rate": float(r)})
+                for n, d, r in self.gbt_grid
+            ]
+        if not cands:
+            raise ValueError(f"model_type {self.model_type!r}: expected auto, "
+                             "logistic_regression or gradient_boosting")
+        return cands
+
+    def features(self, trials: Sequence, n_states: int = len(STATES)) -> np.ndarray:
+        """Full feature matrix (all groups, `feature_names()` order) of `trials`."""
+        fe = self._extractor()
+        rows = [fe.transform_states(trial_matrices(t, self.profile), n_states) for t in trials]
+        return np.asarray(rows, dtype=float).reshape(len(rows), -1)
+
+    def prefix_features(self, trials: Sequence) -> dict[int, np.ndarray]:
+        """Feature matrices knowing only the first n states, n = 2, 3, 4."""
+        fe = self._extractor()
+        mats = [trial_matrices(t, self.profile) for t in trials]
+        return {
+            n: np.asarray([fe.transform_states(m, n) for m in mats], float).reshape(len(mats), -1)
+            for n in (2, 3, 4)
+        }
+
+    # -- fit
+    def fit(self, trials: Sequence, labels: Sequence, groups: Sequence | None = None):
+        """Fit on trials (TaxonomyMatrices / Trial / folder) with success/failure labels.
+
+        `groups`: trials sharing a group (near-duplicate runs, aliases) are never split
+        between the inner folds; default: every trial its own group.
+        """
+        if len(trials) != len(labels):
+            raise ValueError(f"{len(trials)} trials but {len(labels)} labels")
+        prefix = self.prefix_features(trials)
+        return self.fit_features(prefix, labels, groups)
+
+    def fit_features(
+        self, prefix: Mapping[int, np.ndarray], labels: Sequence, groups: Sequence | None = None
+    ):
+        """Fit from precomputed `prefix_features` (lets the protocol reuse features)."""
+        y = np.asarray([parse_label(v) for v in labels], dtype=int)
+        if len(y) == 0:
+            raise ValueError("no training trials")
+        if len(np.unique(y)) < 2:
+            raise ValueError("training needs both successes and failures "
+                             f"(got only {'successes' if y[0] else 'failures'})")
+        g = np.asarray(groups if groups is not None else np.arange(len(y)))
+        cols = self._columns()
+        X = np.asarray(prefix[4], float)[:, cols]
+        splits = _cv_splits(y, g, self.inner_folds, self.random_state)
+        cands = self._candidates()
+        report = []
+        best = None
+        for cand in cands:
+            oof = _oof_scores(cand, X, y, splits, self.random_state) if splits else None
+            if oof is None:
+                report.append({"candidate": cand.label, "brier": None, "balanced_accuracy": None})
+                continue
+            calib = _platt(oof, y)
+            p = _sigmoid(calib[0] * oof + calib[1])
+            entry = {"candidate": cand.label, "brier": _brier(p, y),
+                     "balanced_accuracy": _balanced_accuracy((p >= self.threshold).astype(int),
+                                                             y)}
+            report.append(entry)
+            key = (entry["brier"], -entry["balanced_accuracy"])
+            if best is None or key < best[0]:
+                best = (key, cand, calib)
+        if best is None:  # too few trials for cross-validation: first candidate, no calibration
+            cand, calib = cands[0], (1.0, 0.0)
+        else:
+            _, cand, calib = best
+        self.selection_ = report
+        self.candidate_ = cand.label
+        self.scorer_ = _fit_scorer(cand, X, y, self.random_state)
+        self.calibration_ = [float(calib[0]), float(calib[1])]
+        # failed-state head: calibrated L2 logistic regressions on state prefixes
+        head_cand = Candidate("logistic_regression", {"C": 0.1})
+        self.state_heads_ = {}
+        for n, state in zip((2, 3), VERIFIED_STATES[:2], strict=True):
+            Xn = np.asarray(prefix[n], float)[:, cols]
+            oof = _oof_scores(head_cand, Xn, y, splits, self.random_state) if splits else None
+            hcal = _platt(oof, y) if oof is not None else (1.0, 0.0)
+            self.state_heads_[state] = {
+                "scorer": _fit_scorer(head_cand, Xn, y, self.random_state),
+                "calibration": [float(hcal[0]), float(hcal[1])],
+            }
+        self.feature_names_ = [feature_names()[i] for i in cols]
+        self.columns_ = cols.tolist()
+        self.n_train_ = int(len(y))
+        self.class_counts_ = {"success": int(y.sum()), "failure": int(len(y) - y.sum())}
+        return self
+
+    # -- predict
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "scorer_"):
+            raise RuntimeError("SnapVerifier is not fitted: call fit() or load() first")
+
+    def predict_proba_features(self, X_full: np.ndarray) -> np.ndarray:
+        """(n, 2) [P(failure), P(success)] from full feature rows (`features()` order)."""
+        self._check_fitted()
+        X = np.atleast_2d(np.asarray(X_full, float))[:, self.columns_]
+        p = _calibrated(self.scorer_, self.calibration_, X)
+        return np.column_stack([1.0 - p, p])
+
+    def predict_proba(self, trials: Sequence) -> np.ndarray:
+        """(n, 2) array [P(failure), P(success)], calibrated."""
+        return self.predict_proba_features(self.features(trials))
+
+    def predict(self, trials: Sequence) -> list[str]:
+        """'success' or 'failure' per trial."""
+        p = self.predict_proba(trials)[:, 1]
+        return ["success" if v >= self.threshold else "failure" for v in p]
+
+    def state_beliefs_features(self, prefix: Mapping[int, np.ndarray]) -> np.ndarray:
+        """(n, 3) calibrated P(success) knowing the states up to Rotation, Snap, Mating."""
+        self._check_fitted()
+        out = []
+        for n, state in zip((2, 3), VERIFIED_STATES[:2], strict=True):
+            head = self.state_heads_[state]
+            X = np.atleast_2d(np.asarray(prefix[n], float))[:, self.columns_]
+            out.append(_calibrated(head["scorer"], head["calibration"], X))
+        out.append(self.predict_proba_features(prefix[4])[:, 1])
+        return np.column_stack(out)
+
+    def failed_state_from(self, reached: Sequence[bool], beliefs: Sequence[float],
+                          success: bool) -> str | None:
+        """The failed state of one trial: None for a success; else the first verified state
+        that was never completed (the recording stops before the next state starts), else the
+        first state whose prefix belief falls below the threshold, else Mating."""
+        if success:
+            return None
+        # reached = [Approach, Rotation, Snap, Mating]
+        for i, state in enumerate(VERIFIED_STATES[:2]):
+            if not reached[i + 2]:  # Snap (resp. Mating) never entered
+                return state
+        for state, b in zip(VERIFIED_STATES, beliefs, strict=True):
+            if b < self.threshold:
+                return state
+        return "Mating"
+
+    def verify(self, trials: Sequence, top_k: int = 0) -> list[dict]:
+        """Per trial: verdict, failed_state, per-state beliefs and (top_k>0) contributions."""
+        self._check_fitted()
+        mats = [trial_matrices(t, self.profile) for t in trials]
+        fe = self._extractor()
+        prefix = {
+            n: np.asarray([fe.transform_states(m, n) for m in mats], float).reshape(len(mats), -1)
+            for n in (2, 3, 4)
+        }
+        beliefs = self.state_beliefs_features(prefix)
+        names = feature_names()
+        i_reached = [names.index(f"{s}.reached") for s in STATES]
+        results = []
+        for k, m in enumerate(mats):
+            p = float(beliefs[k, 2])
+            success = p >= self.threshold
+            reached = [bool(prefix[4][k, i] > 0.5) for i in i_reached]
+            res = {
+                "trial": m.name,
+                "verdict": "success" if success else "failure",
+                "p_success": p,
+                "failed_state": self.failed_state_from(reached, beliefs[k], success),
+                "beliefs": {s: float(beliefs[k, j]) for j, s in enumerate(VERIFIED_STATES)},
+                "states_reached": [s for s, r in zip(STATES, reached, strict=True) if r],
+            }
+            if top_k:
+                res["top_features"] = self.explain_features(prefix[4][k], top_k)
+            results.append(res)
+        return results
+
+    def explain_features(self, x_full: np.ndarray, top_k: int = 10) -> list[dict]:
+        """Top features by |contribution| to the calibrated log-odds of success."""
+        self._check_fitted()
+        x = np.asarray(x_full, float)[self.columns_]
+        contrib = float(self.calibration_[0]) * score_contributions(self.scorer_, x)
+        order = np.argsort(-np.abs(contrib), kind="stable")[:top_k]
+        return [
+            {"feature": self.feature_names_[i], "value": float(x[i]),
+             "contribution": float(contrib[i])}
+            for i in order if contrib[i] != 0.0
+        ]
+
+    # -- persistence
+    def to_dict(self) -> dict:
+        self._check_fitted()
+        return {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "params": self.get_params(),
+            "feature_names": self.feature_names_,
+            "columns": self.columns_,
+            "candidate": self.candidate_,
+            "selection": self.selection_,
+            "scorer": self.scorer_,
+            "calibration": self.calibration_,
+            "state_heads": self.state_heads_,
+            "n_train": self.n_train_,
+            "class_counts": self.class_counts_,
+            "meta": getattr(self, "meta_", {}),
+        }
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the model as plain JSON (temporary file, then rename)."""
+        path = Path(path)
+        data = json.dumps(self.to_dict(), allow_nan=False)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as handle:
+                handle.write(data)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def from_dict(cls, data: Mapping, source: str = "model") -> SnapVerifier:
+        fmt = data.get("format") if isinstance(data, Mapping) else None
+        if fmt != FORMAT_NAME:
+            raise ModelFormatError(f"{source}: not a SnapVerifier model file (format {fmt!r})")
+        if data.get("format_version") != FORMAT_VERSION:
+            raise ModelFormatError(
+                f"{source}: SnapVerifier format version {data.get('format_version')!r} is not "
+                f"supported (this code reads version {FORMAT_VERSION})")
+        p = data["params"]
+        model = cls(
+            model_type=p["model_type"], lr_Cs=tuple(p["lr_Cs"]),
+            gbt_grid=tuple(tuple(g) for g in p["gbt_grid"]), inner_folds=p["inner_folds"],
+            caps_s=p["caps_s"], use_state_features=p["use_state_features"],
+            threshold=p["threshold"], random_state=p["random_state"], profile=p["profile"],
+        )
+        if data["feature_names"] != [feature_names()[i] for i in data["columns"]]:
+            raise ModelFormatError(f"{source}: feature names differ from this code's features")
+        model.feature_names_ = list(data["feature_names"])
+        model.columns_ = list(data["columns"])
+        model.candidate_ = data["candidate"]
+        model.selection_ = data["selection"]
+        model.scorer_ = data["scorer"]
+        model.calibration_ = list(data["calibration"])
+        model.state_heads_ = dict(data["state_heads"])
+        model.n_train_ = data["n_train"]
+        model.class_counts_ = data["class_counts"]
+        model.meta_ = dict(data.get("meta", {}))
+        return model
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SnapVerifier:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ModelFormatError(f"{path}: not a JSON model file ({exc})") from None
+        return cls.from_dict(data, str(path))
