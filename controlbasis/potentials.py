@@ -1,0 +1,283 @@
+"""Potentials: phi = 1/2 e^T K e over a sensor's measurement, each with value, error, gradient.
+
+A potential is data (its stiffness K, diagonal) plus three computations:
+- `measure(sensor)`: the current value in world coordinates (e.g. a force in world axes);
+- `evaluate(measurement, reference)`: a `PotentialValue` (value, error e, gradient K e, where
+  the gradient is d phi / d e in the error's coordinates);
+- `jacobian(sensor, measurement, reference)`: d e / d v, shape (dimension, nv), which the
+  controller maps back to joint space (transpose or damped pseudo-inverse).
+References are converted to world coordinates by `reference_in_world(reference, T_WA)` from
+the frame A they were given in (see `Controller.reference_frame`).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from controlbasis.effector import Effector
+from controlbasis.sensors import FrameSensor, JointPositionSensor, WrenchSensor
+from controlbasis.validation import as_finite_vector, as_rotation, as_vector
+
+__all__ = [
+    "PotentialValue",
+    "Potential",
+    "PositionPotential",
+    "OrientationPotential",
+    "PosePotential",
+    "ForcePotential",
+    "MomentPotential",
+    "PosturePotential",
+    "JointLimitBarrier",
+]
+
+
+@dataclass(frozen=True)
+class PotentialValue:
+    """phi (value), the error e it is built on, and d phi / d e = K e (gradient)."""
+
+    value: float
+    error: np.ndarray
+    gradient: np.ndarray
+
+
+class Potential(ABC):
+    """Quadratic spring phi = 1/2 e^T K e; K is diagonal (`stiffness`, one entry per error row)."""
+
+    dimension: int = 0
+    sensor_type: type = object
+    #: False for potentials whose reference is built in (the joint-limit barrier)
+    needs_reference: bool = True
+
+    def __init__(self, stiffness: ArrayLike = 1.0):
+        k = as_vector(stiffness, self.dimension, f"{type(self).__name__}.stiffness")
+        if np.any(~np.isfinite(k)) or np.any(k < 0):
+            raise ValueError(f"{type(self).__name__}.stiffness: must be finite and >= 0")
+        self.stiffness = k
+
+    def bind(self, sensor: object, effector: Effector) -> None:
+        """Check the sensor type (and learn sizes); called once by the controller."""
+        if not isinstance(sensor, self.sensor_type):
+            raise ValueError(
+                f"sensor: {type(self).__name__} needs a {self.sensor_type.__name__}, "
+                f"got {type(sensor).__name__}"
+            )
+
+    @abstractmethod
+    def check_reference(self, reference: object) -> object:
+        """Validated copy of a reference (ValueError naming `reference` on a wrong size)."""
+
+    def reference_in_world(self, reference: object, T_WA: pin.SE3 | None) -> object:
+        """The reference converted from frame A to world (T_WA None: already in world)."""
+        return reference
+
+    @abstractmethod
+    def measure(self, sensor: object) -> object:
+        """Current measurement in world coordinates."""
+
+    @abstractmethod
+    def error(self, measurement: object, reference: object) -> np.ndarray:
+        """e = measurement - reference (on SO(3): the log of the relative rotation)."""
+
+    @abstractmethod
+    def jacobian(self, sensor: object, measurement: object, reference: object) -> np.ndarray:
+        """d e / d v, shape (dimension, nv)."""
+
+    def evaluate(self, measurement: object, reference: object) -> PotentialValue:
+        e = self.error(measurement, reference)
+        g = self.stiffness * e
+        return PotentialValue(value=0.5 * float(e @ g), error=e, gradient=g)
+
+    def is_finite(self, measurement: object) -> bool:
+        m = measurement.homogeneous if isinstance(measurement, pin.SE3) else measurement
+        return bool(np.all(np.isfinite(m)))
+
+
+# ------------------------------------------------------------------------ Cartesian
+class PositionPotential(Potential):
+    """Position of a frame's origin: e = p_W - p_ref_W (m, world axes). K in N/m-like units."""
+
+    dimension = 3
+    sensor_type = FrameSensor
+
+    def check_reference(self, reference):
+        return as_finite_vector(reference, 3, "reference (position, m)")
+
+    def reference_in_world(self, reference, T_WA):
+        return reference if T_WA is None else T_WA.act(reference)
+
+    def measure(self, sensor: FrameSensor):
+        return sensor.model.data.oMf[sensor.frame_index].translation.copy()
+
+    def error(self, measurement, reference):
+        return measurement - reference
+
+    def jacobian(self, sensor: FrameSensor, measurement, reference):
+        return sensor.jacobian()[:3]
+
+
+class OrientationPotential(Potential):
+    """Attitude of a frame: e = log3(R_ref^T R) (rad, the frame's own axes), exact via Jlog3."""
+
+    dimension = 3
+    sensor_type = FrameSensor
+
+    def check_reference(self, reference):
+        return as_rotation(reference, "reference (rotation matrix)")
+
+    def reference_in_world(self, reference, T_WA):
+        return reference if T_WA is None else T_WA.rotation @ reference
+
+    def measure(self, sensor: FrameSensor):
+        return sensor.model.data.oMf[sensor.frame_index].rotation.copy()
+
+    def error(self, measurement, reference):
+        return pin.log3(reference.T @ measurement)
+
+    def jacobian(self, sensor: FrameSensor, measurement, reference):
+        J = sensor.jacobian()
+        return pin.Jlog3(reference.T @ measurement) @ measurement.T @ J[3:]
+
+
+class PosePotential(Potential):
+    """Pose of a frame: e = [p_W - p_ref_W ; log3(R_ref^T R)] (m; rad in the frame's axes).
+
+    The reference is a `pinocchio.SE3` or a 4x4 homogeneous matrix. Stiffness has 6 entries
+    (3 position, 3 orientation) or one scalar.
+    """
+
+    dimension = 6
+    sensor_type = FrameSensor
+
+    def check_reference(self, reference):
+        if isinstance(reference, pin.SE3):
+            H = reference.homogeneous
+        else:
+            H = np.asarray(reference, dtype=float)
+            if H.shape != (4, 4):
+                raise ValueError(f"reference (pose): expected SE3 or 4x4, got shape {H.shape}")
+        as_rotation(H[:3, :3], "reference (pose rotation)")
+        as_finite_vector(H[:3, 3], 3, "reference (pose translation, m)")
+        return pin.SE3(H[:3, :3].copy(), H[:3, 3].copy())
+
+    def reference_in_world(self, reference, T_WA):
+        return reference if T_WA is None else T_WA * reference
+
+    def measure(self, sensor: FrameSensor):
+        return pin.SE3(sensor.model.data.oMf[sensor.frame_index])
+
+    def error(self, measurement, reference):
+        e = np.empty(6)
+        e[:3] = measurement.translation - reference.translation
+        e[3:] = pin.log3(reference.rotation.T @ measurement.rotation)
+        return e
+
+    def jacobian(self, sensor: FrameSensor, measurement, reference):
+        J = sensor.jacobian().copy()
+        R = measurement.rotation
+        J[3:] = pin.Jlog3(reference.rotation.T @ R) @ (R.T @ J[3:])
+        return J
+
+
+# ------------------------------------------------------------------------ wrench
+class _WrenchPart(Potential):
+    dimension = 3
+    sensor_type = WrenchSensor
+    _rows = slice(0, 3)
+    _unit = "N"
+
+    def check_reference(self, reference):
+        return as_finite_vector(reference, 3, f"reference ({self._unit})")
+
+    def reference_in_world(self, reference, T_WA):
+        return reference if T_WA is None else T_WA.rotation @ reference
+
+    def measure(self, sensor: WrenchSensor):
+        return sensor.wrench_world()[self._rows]
+
+    def error(self, measurement, reference):
+        return measurement - reference
+
+    def jacobian(self, sensor: WrenchSensor, measurement, reference):
+        # Against a stiff contact the sensed reaction changes as -K_c J v: K_c is unknown and
+        # absorbed in the gain, leaving -J (+J if the source reports the robot's own push).
+        J = sensor.jacobian()[self._rows]
+        return -J if sensor.reaction else J.copy()
+
+
+class ForcePotential(_WrenchPart):
+    """Force at the wrench sensor: e = f_W - f_ref_W (N, world axes).
+
+    Mapped by J^T this is the original's Delta q = K_F J^T (f - f_ref).
+    """
+
+
+class MomentPotential(_WrenchPart):
+    """Moment at the wrench sensor origin: e = m_W - m_ref_W (N*m, world axes)."""
+
+    _rows = slice(3, 6)
+    _unit = "N*m"
+
+
+# ------------------------------------------------------------------------ joint space
+class _JointSpace(Potential):
+    sensor_type = JointPositionSensor
+
+    def __init__(self, stiffness: ArrayLike = 1.0):
+        self._stiffness_arg = stiffness
+        self.stiffness = np.zeros(0)
+
+    def bind(self, sensor, effector):
+        super().bind(sensor, effector)
+        if sensor.effector is not effector:
+            raise ValueError("sensor: a joint-space potential needs the controller's own effector")
+        self.dimension = effector.size
+        self.effector = effector
+        Potential.__init__(self, self._stiffness_arg)
+        self._selection = np.zeros((effector.size, effector.model.nv))
+        self._selection[np.arange(effector.size), effector.v_indices] = 1.0
+
+    def measure(self, sensor: JointPositionSensor):
+        return sensor.positions()
+
+    def jacobian(self, sensor, measurement, reference):
+        return self._selection
+
+
+class PosturePotential(_JointSpace):
+    """Joint posture: e = q - q_ref over the effector's joints (rad or m)."""
+
+    def check_reference(self, reference):
+        return as_finite_vector(reference, self.dimension, "reference (posture, effector joints)")
+
+    def error(self, measurement, reference):
+        return measurement - reference
+
+
+class JointLimitBarrier(_JointSpace):
+    """Soft barrier keeping joints `margin` away from their limits (rad or m).
+
+    e_i = max(0, q_i - (hi_i - margin)) - max(0, (lo_i + margin) - q_i): zero in the safe
+    interior, growing linearly into the margin band, so phi is C^1 and its descent pushes the
+    joint back inside. Needs no reference (the effector's limits are the reference).
+    """
+
+    needs_reference = False
+
+    def __init__(self, stiffness: ArrayLike = 1.0, margin: float = 0.1):
+        super().__init__(stiffness)
+        if not margin >= 0:
+            raise ValueError(f"margin: must be >= 0, got {margin}")
+        self.margin = float(margin)
+
+    def check_reference(self, reference):
+        return None
+
+    def error(self, measurement, reference):
+        lo = self.effector.position_lower + self.margin
+        hi = self.effector.position_upper - self.margin
+        return np.maximum(0.0, measurement - hi) - np.maximum(0.0, lo - measurement)

@@ -1,0 +1,273 @@
+"""QP resolution: a composed command -> joint velocities under position and velocity limits.
+
+    minimise   sum_k w_k ||A_k dq - b_k||^2 + w_reg ||dq - dq_cmd||^2
+    subject to max(-v_max, (q_min - q)/dt) <= dq <= min(v_max, (q_max - q)/dt)
+
+The levels (A_k, b_k) come from the command, most important first, with weights
+w_k = level_ratio^k, so that when a limit binds the dominant task keeps priority and the
+subordinate gives way; when no limit binds the unconstrained optimum is dq_cmd itself. The
+osqp problem is set up once and updated in place (warm-started) every cycle; daqp is called
+directly; any other qpsolvers solver is called through `qpsolvers.solve_qp`. A step never
+raises: failures come back as a `StepResult` with `ok=False`, a `status` and a `reason`,
+and a zero command (hold position).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+
+from controlbasis.composition import Compound
+from controlbasis.controller import ControlCommand, Controller, State
+from controlbasis.effector import Effector
+from controlbasis.validation import as_vector
+
+__all__ = ["QPResolver", "StepResult", "StepStatus"]
+
+_BIG = 1e20  # stands in for infinity in solver bounds
+
+
+class StepStatus(StrEnum):
+    OK = "ok"
+    SOLVER_FAILED = "solver_failed"
+    INFEASIBLE = "infeasible"
+    INVALID_COMMAND = "invalid_command"
+
+
+@dataclass
+class StepResult:
+    """Outcome of one control cycle.
+
+    dq: effector joint velocities, rad/s, within all limits (zeros when not ok).
+    delta_q: the per-cycle joint-position increment dq * dt, rad (what the original sent).
+    q_next: full configuration after the increment (joints outside the effector unchanged).
+    command: the composed command before the QP (states, per-member values).
+    state / states: Control Basis state(s), see `ControlCommand`.
+    solved: whether a QP solver ran (False when the command was already feasible and
+        `skip_feasible` is on, or on failure before solving).
+    """
+
+    ok: bool
+    status: StepStatus
+    reason: str
+    dq: np.ndarray
+    delta_q: np.ndarray
+    q_next: np.ndarray
+    command: ControlCommand | None
+    solved: bool = False
+
+    @property
+    def state(self) -> str:
+        return self.command.state if self.command is not None else State.UNDEFINED.value
+
+    @property
+    def states(self) -> dict[str, State]:
+        return self.command.states if self.command is not None else {}
+
+
+class QPResolver:
+    """Persistent QP turning commands of controllers on `effector` into limited joint velocities.
+
+    Parameters
+    ----------
+    effector: the commanded joints (limits from it).
+    dt: control period, s (default 0.005, 200 Hz): position limits hold after one step.
+    solver: "osqp" (default), "daqp" or any name in `qpsolvers.available_solvers`.
+    level_ratio: weight ratio between consecutive priority levels (default 1e-3).
+    regularization: weight of ||dq - dq_cmd||^2 (keeps the QP strictly convex).
+    skip_feasible: return dq_cmd without solving when it already satisfies every bound
+        (it is then the exact optimum); the benchmark turns this off.
+    """
+
+    def __init__(
+        self,
+        effector: Effector,
+        dt: float = 0.005,
+        solver: str = "osqp",
+        *,
+        level_ratio: float = 1e-3,
+        regularization: float = 1e-6,
+        skip_feasible: bool = True,
+        eps: float = 1e-7,
+    ):
+        if not dt > 0:
+            raise ValueError(f"dt: must be > 0 s, got {dt}")
+        if solver not in qpsolvers.available_solvers:
+            installed = ", ".join(qpsolvers.available_solvers)
+            raise ValueError(f"solver: {solver!r} is not available; installed: {installed}")
+        if not 0 < level_ratio <= 1:
+            raise ValueError(f"level_ratio: must be in (0, 1], got {level_ratio}")
+        self.effector = effector
+        self.model = effector.model
+        self.dt = float(dt)
+        self.solver = solver
+        self.level_ratio = float(level_ratio)
+        self.regularization = float(regularization)
+        self.skip_feasible = skip_feasible
+        self.eps = float(eps)
+        n = effector.size
+        self._n = n
+        self._triu = np.triu_indices(n)
+        # CSC order of a dense upper triangle: column by column, rows 0..j
+        cols, rows = np.meshgrid(np.arange(n), np.arange(n))
+        keep = rows <= cols
+        self._csc_rows = rows.T[keep.T]
+        self._csc_cols = cols.T[keep.T]
+        self._osqp = None
+        self._x_prev = np.zeros(n)
+        self._y_prev = np.zeros(n)
+
+    # ---------------------------------------------------------------- public
+    def step(self, controller: Controller | Compound, q: np.ndarray) -> StepResult:
+        """Update kinematics at `q` (full, shape (nq,)), evaluate `controller`, solve the QP."""
+        q = as_vector(q, self.model.nq, "q") if not _is_vec(q, self.model.nq) else q
+        try:
+            self.model.update(q)
+            command = controller.evaluate(self.dt)
+        except ValueError:
+            raise  # programming errors (wrong sizes, bad wrench source) surface at once
+        except Exception as exc:  # noqa: BLE001 - the loop must keep running
+            return self._fail(q, None, StepStatus.INVALID_COMMAND, f"controller raised {exc!r}")
+        return self.solve(command, q)
+
+    def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+        """Velocity bounds (lower, upper), rad/s, for the next step from `q`; and a note."""
+        eff = self.effector
+        pos = eff.positions(q)
+        vmax = eff.velocity_limit
+        lo = np.maximum(-vmax, (eff.position_lower - pos) / self.dt)
+        hi = np.minimum(vmax, (eff.position_upper - pos) / self.dt)
+        note = ""
+        bad = lo > hi
+        if bad.any():
+            # already further outside a limit than one step can fix: go back at full speed
+            above = bad & (pos > eff.position_upper)
+            below = bad & ~above
+            lo[above] = hi[above] = -vmax[above]
+            lo[below] = hi[below] = vmax[below]
+            names = [eff.joint_names[i] for i in np.flatnonzero(bad)]
+            note = f"outside position limits, returning: {', '.join(names)}"
+        return lo, hi, note
+
+    def solve(self, command: ControlCommand, q: np.ndarray) -> StepResult:
+        """Resolve an already evaluated `command` at configuration `q`."""
+        n = self._n
+        dq_cmd = command.dq
+        if dq_cmd.shape != (n,) or not np.all(np.isfinite(dq_cmd)):
+            reason = "command is not a finite vector"
+            return self._fail(q, command, StepStatus.INVALID_COMMAND, reason)
+        lo, hi, note = self.bounds(q)
+        if self.skip_feasible and np.all(dq_cmd >= lo) and np.all(dq_cmd <= hi):
+            return self._ok(q, command, dq_cmd.copy(), note, solved=False)
+        P, c = self._objective(command)
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(c))):
+            return self._fail(q, command, StepStatus.INVALID_COMMAND, "non-finite QP objective")
+        try:
+            x, status = self._solve_qp(P, c, lo, hi)
+        except Exception as exc:  # noqa: BLE001 - never let a solver exception reach the loop
+            return self._fail(q, command, StepStatus.SOLVER_FAILED, f"{self.solver} raised {exc!r}")
+        if x is None:
+            kind = StepStatus.INFEASIBLE if "infeasible" in status else StepStatus.SOLVER_FAILED
+            return self._fail(q, command, kind, f"{self.solver}: {status}")
+        x = _polish(P, c, lo, hi, x)
+        dq = np.clip(x, lo, hi)  # solver tolerance must never cross a limit
+        return self._ok(q, command, dq, note, solved=True)
+
+    # ---------------------------------------------------------------- internals
+    def _objective(self, command: ControlCommand) -> tuple[np.ndarray, np.ndarray]:
+        n = self._n
+        w_reg = self.regularization
+        P = np.eye(n) * w_reg
+        c = -w_reg * command.dq
+        w = 1.0
+        for A, b in command.levels:
+            if A.shape[0]:
+                P += w * (A.T @ A)
+                c -= w * (A.T @ b)
+            w *= self.level_ratio
+        # the full command is the last, weakest level: it fixes what the levels leave free
+        P += w * np.eye(n)
+        c -= w * command.dq
+        return P, c
+
+    def _solve_qp(self, P, c, lo, hi):
+        lo_s = np.where(np.isfinite(lo), lo, -_BIG)
+        hi_s = np.where(np.isfinite(hi), hi, _BIG)
+        if self.solver == "osqp":
+            return self._solve_osqp(P, c, lo_s, hi_s)
+        if self.solver == "daqp":
+            import daqp
+
+            sense = np.zeros(self._n, dtype=np.int32)
+            x, _, flag, _ = daqp.solve(P, c, np.zeros((0, self._n)), hi_s, lo_s, sense)
+            if flag < 1:
+                return None, f"daqp exit flag {flag}"
+            return np.asarray(x), "solved"
+        x = qpsolvers.solve_qp(P, c, lb=lo_s, ub=hi_s, solver=self.solver)
+        return (None, "no solution") if x is None else (np.asarray(x), "solved")
+
+    def _solve_osqp(self, P, c, lo, hi):
+        import osqp
+
+        Px = P[self._csc_rows, self._csc_cols]
+        if self._osqp is None:
+            n = self._n
+            # build the dense upper-triangle pattern with ones, so that zeros in today's P
+            # are not dropped from the sparsity structure updated in place later
+            Pu = sp.csc_matrix(
+                (np.ones_like(Px), (self._csc_rows, self._csc_cols)), shape=(n, n)
+            )
+            Pu.data[:] = Px
+            self._osqp = osqp.OSQP()
+            self._osqp.setup(
+                Pu, c, sp.identity(n, format="csc"), lo, hi,
+                verbose=False, polish=False, warm_starting=True,
+                eps_abs=self.eps, eps_rel=self.eps, max_iter=4000, check_termination=10,
+            )
+        else:
+            self._osqp.update(Px=Px, q=c, l=lo, u=hi)
+        res = self._osqp.solve(raise_error=False)
+        status = str(res.info.status)
+        if res.info.status_val not in (1, 2) or res.x is None or not np.all(np.isfinite(res.x)):
+            self._osqp = None  # rebuild next time from a clean state
+            return None, status
+        return np.asarray(res.x), status
+
+    def _ok(self, q, command, dq, note, solved):
+        delta = dq * self.dt
+        q_next = self.effector.apply(q, dq, self.dt)
+        return StepResult(True, StepStatus.OK, note, dq, delta, q_next, command, solved)
+
+    def _fail(self, q, command, status, reason):
+        n = self._n
+        q_arr = np.array(q, dtype=float)
+        return StepResult(False, status, reason, np.zeros(n), np.zeros(n), q_arr, command, False)
+
+
+def _is_vec(q, n) -> bool:
+    return isinstance(q, np.ndarray) and q.shape == (n,) and q.dtype == float
+
+
+def _polish(P, c, lo, hi, x, tol=1e-6):
+    """Exact solution on the active set guessed from an approximate one (osqp's tolerance)."""
+    at_lo = x <= lo + tol * (1 + np.abs(lo))
+    at_hi = ~at_lo & (x >= hi - tol * (1 + np.abs(hi)))
+    free = ~(at_lo | at_hi)
+    z = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
+    if free.any():
+        rhs = -(c[free] + P[np.ix_(free, ~free)] @ z[~free])
+        try:
+            z[free] = np.linalg.solve(P[np.ix_(free, free)], rhs)
+        except np.linalg.LinAlgError:
+            return x
+    if np.any(z < lo - 1e-9) or np.any(z > hi + 1e-9):
+        return x
+    # KKT sign check: multipliers of active bounds must push inward
+    grad = P @ z + c
+    if np.any(grad[at_lo] < -1e-7) or np.any(grad[at_hi] > 1e-7):
+        return x
+    return z

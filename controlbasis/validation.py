@@ -1,0 +1,37 @@
+"""Input checks shared by the library: one-line ValueErrors that name the offending field."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+def as_vector(value: ArrayLike, size: int, field: str) -> np.ndarray:
+    """`value` as a float vector of length `size` (a scalar is broadcast), else ValueError."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return np.full(size, float(arr))
+    arr = arr.reshape(-1) if arr.ndim == 2 and 1 in arr.shape else arr
+    if arr.shape != (size,):
+        raise ValueError(f"{field}: expected {size} values, got shape {np.shape(value)}")
+    return arr.astype(float, copy=True)
+
+
+def as_finite_vector(value: ArrayLike, size: int, field: str) -> np.ndarray:
+    """Like `as_vector`, and every entry must be finite."""
+    arr = as_vector(value, size, field)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{field}: values must be finite, got {arr}")
+    return arr
+
+
+def as_rotation(value: ArrayLike, field: str) -> np.ndarray:
+    """A 3x3 rotation matrix (orthonormal, det +1 within 1e-6), else ValueError."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3, 3):
+        raise ValueError(f"{field}: expected a 3x3 rotation matrix, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{field}: rotation must be finite")
+    if np.abs(arr.T @ arr - np.eye(3)).max() > 1e-6 or np.linalg.det(arr) < 0:
+        raise ValueError(f"{field}: matrix is not a rotation (R^T R != I or det < 0)")
+    return arr.copy()
