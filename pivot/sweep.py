@@ -218,6 +218,24 @@ class PivotTrialRunner:
         pivot_trial.run_trial(config)
 
 
+    def check(self, plan: SweepPlan) -> None:
+        """Fail fast, before any trial runs, on deviations the pivot trial refuses."""
+        from pivot.deviations import Deviation
+        from pivot.profiles import get_profile
+
+        try:
+            get_profile(self.profile)
+        except (KeyError, ValueError) as exc:
+            raise SweepError(f"--profile {self.profile}: {exc}") from None
+        for dx in plan.dx_range_m:
+            for dy in plan.dy_range_m:
+                for dyaw in plan.dyaw_range_rad:
+                    try:
+                        Deviation(dx, dy, dyaw)
+                    except ValueError as exc:
+                        raise SweepError(f"deviation range: {exc}") from None
+
+
 @dataclass(frozen=True)
 class TrialOutput:
     """What a worker returns: the trial folder's files as bytes, or the error it raised."""
@@ -745,3 +763,70 @@ def run_sweep(
     if summary.interrupted:
         raise SweepInterrupted(summary)
     return summary
+
+
+# --------------------------------------------------------------------------------------------
+# Command line: `snapsense sweep` (registered by pivot.cli)
+# --------------------------------------------------------------------------------------------
+
+DEFAULT_RANGES = {"dx": (0.0, 0.0), "dy": (0.0, 0.0), "dyaw": (0.0, 0.0)}
+
+
+def add_sweep_arguments(parser) -> None:
+    """The options of ``snapsense sweep`` on an ``argparse`` (sub)parser."""
+    parser.add_argument("--out", required=True, type=Path, metavar="DIR",
+                        help="sweep folder (created; re-run the same command to resume)")
+    parser.add_argument("--n", required=True, type=int, metavar="N", help="number of trials")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--grid", dest="mode", action="store_const", const="grid",
+                      help="a regular grid over the ranges")
+    mode.add_argument("--random", dest="mode", action="store_const", const="random",
+                      help="deviations drawn uniformly in the ranges (default)")
+    parser.set_defaults(mode="random")
+    for name, unit in (("dx", "m, world x"), ("dy", "m, world y"), ("dyaw", "rad, about z")):
+        parser.add_argument(f"--{name}-range", nargs=2, type=float, metavar=("A", "B"),
+                            default=DEFAULT_RANGES[name],
+                            help=f"deviation range of {name} ({unit}); default 0 0")
+    parser.add_argument("--seed", type=int, default=0, help="sweep seed (default 0)")
+    parser.add_argument("--profile", default="paper", help="pivot profile (default paper)")
+    parser.add_argument("--workers", type=int, default=1, metavar="K",
+                        help="parallel trials (local processes, or Ray CPUs; default 1)")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local processes (default) or Ray tasks")
+    parser.add_argument("--ray-address", default=None, metavar="ADDR",
+                        help="Ray cluster to join ('auto', HOST:6379 or ray://HOST:10001)")
+    parser.add_argument("--json", action="store_true",
+                        help="no progress bar; print the summary as one JSON line")
+
+
+def sweep_command(args) -> int:
+    """Run ``snapsense sweep``; exit 0 done, 1 some trials crashed, 2 bad input, 130 Ctrl-C."""
+    try:
+        if args.ray_address and args.backend != "ray":
+            raise SweepError("--ray-address needs --backend ray")
+        plan = SweepPlan(n=args.n, mode=args.mode, dx_range_m=tuple(args.dx_range),
+                         dy_range_m=tuple(args.dy_range), dyaw_range_rad=tuple(args.dyaw_range),
+                         seed=args.seed)
+        runner = PivotTrialRunner(profile=args.profile)
+        runner.check(plan)
+        summary = run_sweep(plan, args.out, runner=runner, workers=args.workers,
+                            backend=args.backend, ray_address=args.ray_address,
+                            progress=False if args.json else None)
+    except SweepError as exc:
+        print(f"snapsense sweep: error: {exc}", file=sys.stderr)
+        return 2
+    except SweepInterrupted as exc:
+        s = exc.summary
+        if args.json:
+            print(json.dumps(s.to_json()))
+        print(f"snapsense sweep: interrupted: {s.n_finished} of {s.n_planned} trials done in "
+              f"{s.out_dir}; re-run the same command to resume", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(summary.to_json()))
+    else:
+        print(f"sweep {summary.out_dir}: {summary.n_finished} of {summary.n_planned} trials done "
+              f"({summary.n_success} success, {summary.n_failure} failure, {summary.n_crashed} "
+              f"crashed; {summary.n_ran} run now, {summary.n_skipped} already done) in "
+              f"{summary.wall_s:.1f} s -> {summary.manifest}")
+    return 1 if summary.n_crashed else 0

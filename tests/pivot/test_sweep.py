@@ -276,3 +276,28 @@ def test_ray_backend_gives_the_local_manifest(tmp_path):
     assert summary.n_finished == 7 and summary.n_crashed == 1
     assert manifest_rows(tmp_path / "ray") == manifest_rows(tmp_path / "local")
     assert trial_bytes(tmp_path / "ray") == trial_bytes(tmp_path / "local")
+
+
+def _sweep_cli(argv: list[str]) -> int:
+    import argparse
+
+    from pivot.sweep import add_sweep_arguments, sweep_command
+
+    parser = argparse.ArgumentParser(prog="snapsense sweep")
+    add_sweep_arguments(parser)
+    return sweep_command(parser.parse_args(argv))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--n", "4", "--dx-range", "0.01", "0"], "--dx-range needs A <= B"),
+    (["--n", "0"], "--n must be at least 1"),
+    (["--n", "4", "--dyaw-range", "0", "2.0"], "dyaw_rad"),
+    (["--n", "4", "--profile", "nonesuch"], "--profile nonesuch"),
+    (["--n", "4", "--workers", "0"], "--workers"),
+    (["--n", "4", "--ray-address", "auto"], "--ray-address needs --backend ray"),
+])
+def test_sweep_command_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
+    assert _sweep_cli(["--out", str(tmp_path / "s"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not list((tmp_path).glob("s/trial_*"))

@@ -1,0 +1,50 @@
+"""Sweep throughput with the real pivot trial: trials per minute with 1 and 2 local workers.
+
+Prints ONE JSON line: ``trials_per_min_1``, ``trials_per_min_2``, ``scaling`` (the ratio), plus
+the trial count and wall times. Each measurement is a whole ``run_sweep`` into a fresh folder,
+worker start-up included, as a user sees it. Targets (issue 7): >= 20 trials/min with 2
+workers, scaling >= 1.8 on a 2-core machine. ``--n`` trials per measurement (default 12).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pivot.sweep import PivotTrialRunner, SweepPlan, run_sweep  # noqa: E402
+
+
+def trials_per_minute(plan: SweepPlan, workers: int, root: Path) -> tuple[float, float]:
+    start = time.perf_counter()
+    summary = run_sweep(plan, root / f"w{workers}", runner=PivotTrialRunner(), workers=workers,
+                        progress=False)
+    wall = time.perf_counter() - start
+    if summary.n_crashed:
+        raise SystemExit(f"sweep_speed: {summary.n_crashed} trials crashed; see {root}")
+    return 60.0 * summary.n_finished / wall, wall
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=12, help="trials per measurement")
+    args = parser.parse_args(argv)
+    # small nominal-range deviations: typical trials, mostly successes
+    plan = SweepPlan(n=args.n, mode="random", dx_range_m=(-0.002, 0.002),
+                     dy_range_m=(-0.002, 0.002), dyaw_range_rad=(-0.05, 0.05), seed=2026)
+    with tempfile.TemporaryDirectory(prefix="sweep-speed-") as tmp:
+        tpm1, wall1 = trials_per_minute(plan, 1, Path(tmp))
+        tpm2, wall2 = trials_per_minute(plan, 2, Path(tmp))
+    print(json.dumps({"trials_per_min_1": round(tpm1, 2), "trials_per_min_2": round(tpm2, 2),
+                      "scaling": round(tpm2 / tpm1, 3), "n_trials": args.n,
+                      "wall_s_1": round(wall1, 2), "wall_s_2": round(wall2, 2)}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
