@@ -1,0 +1,155 @@
+"""Discrete Bayes filter over the six LLBs of one axis and one automaton state (spec §7.3).
+
+Tiny pure functions in the style of ``filterpy.discrete_bayes``; every array may carry leading
+batch dimensions (axes, samples), the LLB hypotheses are always the last dimension.
+
+Why not ``filterpy.discrete_bayes`` itself: its ``predict`` is a convolution of the belief with
+a shift kernel (translation-invariant motion on a circular grid), while the LLB model is a
+general 6x6 Markov matrix; its ``update``/``normalize`` normalise over the *whole* array, so
+they cannot be vectorised over the six axes, and they work in linear space (a Gaussian density
+of a long cumulative duration underflows to 0 and the posterior becomes NaN). The functions here
+compute the same thing (``update`` equals ``filterpy.discrete_bayes.update`` for one axis, a
+test checks it) with a matrix prediction, per-axis normalisation and a safe fallback.
+
+Two variants (spec §9 rows 16-18):
+
+* ``code`` (profile ``rcbht-2016``): the prediction is the static training prior ``T @ pi``
+  every step; each hypothesis i is scored with its own sticky cumulative duration x_i by the
+  one-sided normal tail ``min(Phi, 1 - Phi)`` with the code's clamps.
+* ``paper`` (profile ``paper-2012``): recursive prediction ``T @ bel`` from ``bel_0 = pi``; the
+  scalar cumulative duration z of the observed LLB is scored under every hypothesis by the
+  Gaussian density N(z; mu_i, sigma_i^2), in log space, with a variance floor.
+
+An update whose evidence is zero for every hypothesis (the code's first sample of a state) does
+not produce NaN: the belief falls back to the prediction and the sample is flagged invalid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ndtr
+
+FILTER_VARIANTS = ("code", "paper")
+LOG_2PI = float(np.log(2.0 * np.pi))
+TAIL_CLAMP_HIGH = 0.999
+TAIL_CLAMP_LOW = 0.001
+
+
+def normalize(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normalise over the last axis. Returns (p / sum, valid) with valid = sum > 0 and finite;
+    invalid rows come back uniform (never NaN)."""
+    p = np.asarray(p, dtype=float)
+    total = p.sum(axis=-1, keepdims=True)
+    valid = np.isfinite(total) & (total > 0.0)
+    safe = np.where(valid, total, 1.0)
+    uniform = np.full_like(p, 1.0 / p.shape[-1])
+    return np.where(valid, p / safe, uniform), valid[..., 0]
+
+
+def predict(belief: np.ndarray, transition: np.ndarray) -> np.ndarray:
+    """Prediction ``bel-(i) = sum_j T(i, j) bel(j)`` (row i = LLB at t, column j = at t-1),
+    renormalised (the shipped T sums to 1 over all cells, not per column)."""
+    pred = np.einsum("...ij,...j->...i", transition, belief)
+    return normalize(pred)[0]
+
+
+def update(prior: np.ndarray, likelihood: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Correction ``bel = eta * L * bel-`` (linear likelihoods).
+
+    Returns (posterior, valid). Where the evidence is zero everywhere the posterior is the
+    prior (normalised) and valid is False.
+    """
+    post, valid = normalize(np.asarray(likelihood, float) * prior)
+    fallback = normalize(prior)[0]
+    return np.where(valid[..., None], post, fallback), valid
+
+
+def update_log(prior: np.ndarray, log_likelihood: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Correction with log-likelihoods (shifted by their maximum, so nothing underflows to an
+    all-zero posterior). Returns (posterior, valid)."""
+    ll = np.asarray(log_likelihood, float)
+    top = np.max(ll, axis=-1, keepdims=True)
+    finite = np.isfinite(top)
+    scaled = np.exp(ll - np.where(finite, top, 0.0))
+    return update(prior, np.where(finite, scaled, 0.0))
+
+
+def gaussian_log_density(z: np.ndarray, mean: np.ndarray, var: np.ndarray,
+                         var_floor: float) -> np.ndarray:
+    """log N(z; mean, max(var, var_floor)) [z, mean in s, var in s^2], broadcasting z over the
+    last (hypothesis) axis of mean/var."""
+    v = np.maximum(np.asarray(var, float), var_floor)
+    d = np.asarray(z, float)[..., None] - mean
+    return -0.5 * (LOG_2PI + np.log(v) + d * d / v)
+
+
+def tail_likelihood(x: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """The code's likelihood (spec §7.3): ``min(Phi, 1 - Phi)`` of each hypothesis' own
+    cumulative duration x_i, with Phi exactly 1 -> 0.999, exactly 0 -> 0.001, x_i = 0 -> 0.
+    sigma = 0 (LLB never or identically seen in training) gives 0.001 for every x > 0, as in
+    MATLAB and Octave."""
+    x = np.asarray(x, float)
+    sd = np.sqrt(np.maximum(np.asarray(var, float), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        phi = ndtr((x - mean) / np.where(sd > 0, sd, 1.0))
+    phi = np.where(sd > 0, phi, 0.0)  # NaN (0/0) and the 0/1 of a zero sigma end as 0.001
+    z = np.where(phi == 1.0, TAIL_CLAMP_HIGH, phi)
+    z = np.where(z == 0.0, TAIL_CLAMP_LOW, z)
+    z = np.where(z > 0.5, 1.0 - z, z)
+    return np.where(x == 0.0, 0.0, z)
+
+
+def static_prediction(transition: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """The code's prediction, the same every step: ``T @ pi`` (normalised)."""
+    return predict(prior, transition)
+
+
+def run_code(transition: np.ndarray, prior: np.ndarray, mean: np.ndarray, var: np.ndarray,
+             sticky_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``rcbht-2016`` filter over a whole state, vectorised over samples and axes.
+
+    transition (A, 6, 6), prior/mean/var (A, 6), sticky_x (K, A, 6) seconds.
+    Returns beliefs (K, A, 6) and valid (K, A).
+    """
+    pred = static_prediction(transition, prior)
+    return update(pred[None], tail_likelihood(sticky_x, mean[None], var[None]))
+
+
+def step_paper(belief: np.ndarray, transition: np.ndarray, log_likelihood: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """One ``paper-2012`` step: recursive prediction then log-space correction."""
+    return update_log(predict(belief, transition), log_likelihood)
+
+
+def run_paper(transition: np.ndarray, prior: np.ndarray, mean: np.ndarray, var: np.ndarray,
+              z: np.ndarray, observed: np.ndarray, var_floor: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """``paper-2012`` filter over a whole state.
+
+    z (K, A) cumulative duration of the observed LLB [s]; observed (K, A) False where no
+    usable LLB is current (then the step is a pure prediction). Starts from ``bel_0 = pi``.
+    Returns beliefs (K, A, 6) and valid (K, A).
+    """
+    k_steps, n_axes = z.shape
+    ll = gaussian_log_density(z, mean[None], var[None], var_floor)
+    ll = np.where(observed[..., None], ll, 0.0)
+    # Shift once for all samples (same result as update_log, outside the sequential loop).
+    lik = np.exp(ll - ll.max(axis=-1, keepdims=True))
+    out = np.empty((k_steps, n_axes, prior.shape[-1]))
+    valid = np.ones((k_steps, n_axes), dtype=bool)
+    bel = normalize(prior)[0]
+    tt = np.swapaxes(transition, -1, -2)
+    for k in range(k_steps):
+        # predict() and update() inlined for speed (same arithmetic).
+        pred = np.einsum("aj,aji->ai", bel, tt)
+        pred /= pred.sum(axis=-1, keepdims=True)
+        post = lik[k] * pred
+        total = post.sum(axis=-1, keepdims=True)
+        ok = total[:, 0] > 0.0
+        if ok.all():
+            bel = post / total
+        else:
+            bel = np.where(ok[:, None], post / np.where(total > 0, total, 1.0), pred)
+            valid[k] = ok
+        out[k] = bel
+    return out, valid
