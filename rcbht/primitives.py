@@ -1,0 +1,575 @@
+"""Primitive layer (spec §2.4, §3): regression segmentation, segment statistics, gradient
+classes and primitive clean-up, per axis.
+
+Matrices keep the original's ``statData`` layout (m × 7 float): ``dAvg, dMax, dMin, dStart,
+dFinish, dGradient, dLabel`` (times in s, gradients in units/s of the axis).
+
+Segmentation decisions (R² against the threshold) are made for all windows of all axes at once
+from block statistics merged with Chan's pairwise update; a window whose R², SSresid or SStotal
+lies within a relative ``1e-8`` of its threshold is re-decided with the oracle's numerics
+(spec §3.2 note 7: pivoted Householder QR, fused back substitution, left-to-right sums). The
+emitted segments' fits use those numerics too when ``numerics="octave"`` (the default), so the
+values are bit-identical with the Octave oracle; ``numerics="fast"`` takes the closed-form fit
+(values within a few ulp; decisions unchanged).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+
+from rcbht.labels import BNEG, BPOS, CONS, MNEG, MPOS, NIMP, PIMP, SNEG, SPOS
+from rcbht.profiles import AXES, GradientThresholds, PrimitiveParams, Profile
+
+STAT_COLUMNS = ("dAvg", "dMax", "dMin", "dStart", "dFinish", "dGradient", "dLabel")
+_AVG, _MAX, _MIN, _START, _FINISH, _GRAD, _LABEL = range(7)
+_AMBIGUITY = 1e-8  # relative band around a threshold inside which a decision is recomputed
+_MAX_BLOCKS = 32  # windows up to this many blocks are decided in the vectorised pass
+
+
+class PrimitiveError(ValueError):
+    """The original cannot label a segment (e.g. a slope exactly equal to nimp, E-9)."""
+
+
+@dataclass(frozen=True)
+class PrimitiveResult:
+    """Primitives of one axis at each stage (``statData`` layout, m × 7).
+
+    ``raw``: segments as emitted by the regression (what ``Segement_<Axis>.txt`` shows);
+    ``merged``: after clean-up pass P1 (repeated labels); ``clean``: after P2 (duration
+    context), the input of the composition layer. ``domain`` and ``thresholds`` are the axis
+    domain (§2.4) and the gradient bounds used (§3.4).
+    """
+
+    axis_index: int
+    domain: float
+    thresholds: GradientThresholds
+    raw: np.ndarray
+    merged: np.ndarray
+    clean: np.ndarray
+
+    @property
+    def axis(self) -> str:
+        return AXES[self.axis_index]
+
+
+# --------------------------------------------------------------------------------------------
+# Axis domain and thresholds
+
+
+def axis_domain(values: np.ndarray, params: PrimitiveParams) -> float:
+    """The original's plot domain of one axis (spec §2.4): |TL| + |BL| from the k-th largest
+    and k-th smallest samples with a relative margin."""
+    v = np.sort(np.asarray(values, dtype=np.float64))
+    k = params.domain_rank
+    if v.size < k:
+        raise ValueError(f"axis domain needs at least {k} samples, got {v.size}")
+    lo, hi = float(v[k - 1]), float(v[-k])
+    top = hi + params.domain_margin * hi
+    bottom = lo - params.domain_margin * lo
+    return abs(top) + abs(bottom)
+
+
+def axis_domains(wrench: np.ndarray, params: PrimitiveParams) -> np.ndarray:
+    """:func:`axis_domain` of each column of an (n, 6) wrench."""
+    return np.array([axis_domain(wrench[:, j], params) for j in range(wrench.shape[1])])
+
+
+def axis_thresholds(axis_index: int, domain: float, params: PrimitiveParams) -> GradientThresholds:
+    """Gradient bounds for one axis (spec §3.4): calibrated file values when present, else the
+    profile's, divided on moment axes whose domain is small."""
+    if params.calibrated_thresholds is not None:
+        calib = dict(params.calibrated_thresholds)
+        file = calib.get(AXES[axis_index])
+        if file is not None:
+            if domain < params.calibrated_small_domain:
+                return GradientThresholds.spectrum(file.pimp / params.calibrated_divisor,
+                                                   file.spos)
+            return file
+    th = params.thresholds
+    if (axis_index >= 3 and params.moment_scale_below_domain is not None
+            and domain < params.moment_scale_below_domain):
+        th = th.scaled(params.moment_scale_divisor)
+    return th
+
+
+def classify_gradients(g: np.ndarray, th: GradientThresholds, params: PrimitiveParams,
+                       axis_index: int = 0) -> np.ndarray:
+    """Gradient label codes of slopes ``g`` (spec §3.4, evaluated in the original's order).
+
+    Under the original's rules a slope exactly equal to nimp, or NaN, has no label:
+    :class:`PrimitiveError`. With ``params.nimp_inclusive`` slopes <= nimp are nimp.
+    """
+    g = np.asarray(g, dtype=np.float64)
+    conds = [
+        g >= th.pimp,
+        (g >= th.bpos) & (g < th.pimp),
+        (g >= th.mpos) & (g < th.bpos),
+        (g >= th.spos) & (g < th.mpos),
+        (g >= 0) & (g < th.spos),
+        (g <= th.nimp) if params.nimp_inclusive else (g < th.nimp),
+        (g > th.nimp) & (g <= th.bneg),
+        (g > th.bneg) & (g <= th.mneg),
+        (g > th.mneg) & (g <= th.sneg),
+        (g > th.sneg) & (g < 0),
+    ]
+    labels = np.select(conds, [PIMP, BPOS, MPOS, SPOS, CONS, NIMP, BNEG, MNEG, SNEG, CONS],
+                       default=0)
+    if (labels == 0).any():
+        bad = float(g[np.flatnonzero(labels == 0)[0]])
+        raise PrimitiveError(
+            f"axis {AXES[axis_index]}: gradient {bad!r} has no label in the original "
+            f"(equal to nimp {th.nimp!r} or NaN; spec E-9)")
+    return labels.astype(np.float64)
+
+
+# --------------------------------------------------------------------------------------------
+# The oracle's numerics (spec §3.2 note 7)
+
+_SPLIT = 134217729.0  # 2**27 + 1, Veltkamp splitting constant
+
+
+def _fma(a: float, b: float, c: float) -> float:
+    """a·b + c with a single rounding (Dekker's exact product, then an exact-rounded sum)."""
+    p = a * b
+    t = _SPLIT * a
+    ah = t - (t - a)
+    al = a - ah
+    t = _SPLIT * b
+    bh = t - (t - b)
+    bl = b - bh
+    e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    return math.fsum((p, e, c))
+
+
+def vandermonde(t: np.ndarray) -> np.ndarray:
+    """[t 1] as a Fortran-ordered (n, 2) array (rows can be sliced for :func:`polyfit_octave`)."""
+    v = np.empty((t.shape[0], 2), dtype=np.float64, order="F")
+    v[:, 0] = t
+    v[:, 1] = 1.0
+    return v
+
+
+_dgeqp3 = lapack.dgeqp3
+_dorgqr = lapack.dorgqr
+
+
+def polyfit_octave(t: np.ndarray, y: np.ndarray, v: np.ndarray | None = None
+                   ) -> tuple[float, float]:
+    """(slope, intercept) of the least-squares line as GNU Octave's ``polyfit(t, y, 1)``:
+    column-pivoted Householder QR of [t 1], b = Qᵀy, fused back substitution.
+    ``v`` may pass the rows of :func:`vandermonde` for ``t`` (saves building it)."""
+    qr, jpvt, tau, _, _ = _dgeqp3(vandermonde(t) if v is None else v)
+    q, _, _ = _dorgqr(qr, tau)
+    b = q.T @ y
+    x2 = float(b[1]) / float(qr[1, 1])
+    x1 = _fma(-float(qr[0, 1]), x2, float(b[0])) / float(qr[0, 0])
+    if jpvt[0] == 1:
+        return x1, x2
+    return x2, x1
+
+
+def _seq_sum(x: np.ndarray) -> float:
+    """Left-to-right sum (Octave's ``sum``), not NumPy's pairwise one."""
+    return float(np.add.accumulate(x)[-1])
+
+
+def rsq_octave(t: np.ndarray, y: np.ndarray, params: PrimitiveParams,
+               v: np.ndarray | None = None) -> float:
+    """R² of one window exactly as the original computes it in Octave (floors, NaN → 1)."""
+    slope, icpt = polyfit_octave(t, y, v)
+    f = t * slope + icpt
+    ss_resid = _seq_sum((y - f) ** 2)
+    n = y.shape[0]
+    mean = _seq_sum(y) / n
+    var = _seq_sum((y - mean) ** 2) / (n - 1)
+    ss_total = (n - 1) * var
+    if ss_resid < params.ss_resid_floor:
+        ss_resid = 0.0
+    if ss_total < params.ss_total_floor:
+        ss_total = 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rsq = 1.0 - np.float64(ss_resid) / np.float64(ss_total)
+    return 1.0 if not math.isfinite(rsq) else float(rsq)
+
+
+# --------------------------------------------------------------------------------------------
+# Vectorised window decisions
+
+
+def _decide(ss_total, ss_resid, params: PrimitiveParams):
+    """0 = grow, 1 = cut, 2 = too close to a threshold to tell: recompute exactly."""
+    lo, hi = 1.0 - _AMBIGUITY, 1.0 + _AMBIGUITY
+    ft, fr = params.ss_total_floor, params.ss_resid_floor
+    ratio_max = 1.0 - params.fit_threshold  # grow iff SSr/SSt < this
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = ss_resid / ss_total
+    dec = np.full(np.shape(ss_total), 2, dtype=np.int8)
+    grow = (ss_total < ft * lo) | ((ss_total >= ft * hi) & (ss_resid < fr * lo))
+    both = (ss_total >= ft * hi) & (ss_resid >= fr * hi)
+    grow |= both & (ratio < ratio_max * lo)
+    cut = both & (ratio > ratio_max * hi)
+    dec[grow] = 0
+    dec[cut] = 1
+    return dec
+
+
+def _decide_scalar(ss_total: float, ss_resid: float, params: PrimitiveParams) -> int:
+    """:func:`_decide` for one window."""
+    lo, hi = 1.0 - _AMBIGUITY, 1.0 + _AMBIGUITY
+    ft, fr = params.ss_total_floor, params.ss_resid_floor
+    if ss_total < ft * lo:
+        return 0
+    if ss_total < ft * hi:
+        return 2
+    if ss_resid < fr * lo:
+        return 0
+    if ss_resid < fr * hi:
+        return 2
+    ratio = ss_resid / ss_total
+    ratio_max = 1.0 - params.fit_threshold
+    if ratio < ratio_max * lo:
+        return 0
+    if ratio > ratio_max * hi:
+        return 1
+    return 2
+
+
+@dataclass
+class _Windows:
+    """Decisions and closed-form fits of windows [5a, 5(a+k)] for k = 1..K, all axes."""
+
+    decision: np.ndarray  # (naxes, nb, K) int8
+    slope: np.ndarray  # (naxes, nb, K)
+    icpt: np.ndarray
+    block_stats: tuple  # per-block (n, mt, my, Mtt, Mty, Myy) arrays for extension
+
+
+def _block_stats(t: np.ndarray, y: np.ndarray, w: int, nb: int):
+    tb = t[1:w * nb + 1].reshape(nb, w)
+    yb = y[:, 1:w * nb + 1].reshape(y.shape[0], nb, w)
+    mt = tb.mean(axis=1)
+    my = yb.mean(axis=2)
+    dt = tb - mt[:, None]
+    dy = yb - my[:, :, None]
+    return (float(w), mt, my, (dt * dt).sum(axis=1), (dt[None] * dy).sum(axis=2),
+            (dy * dy).sum(axis=2))
+
+
+def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams) -> _Windows:
+    w = params.window_length
+    n = t.shape[0]
+    naxes = y.shape[0]
+    nb = (n - 1) // w
+    kmax = max(1, min(_MAX_BLOCKS, nb))
+    shape = (naxes, nb, kmax)
+    decision = np.full(shape, 2, dtype=np.int8)
+    slope = np.full(shape, np.nan)
+    icpt = np.full(shape, np.nan)
+    if nb == 0:
+        return _Windows(decision, slope, icpt, ())
+    bs = _block_stats(t, y, w, nb)
+    _, bmt, bmy, bmtt, bmty, bmyy = bs
+    starts = np.arange(nb) * w
+    cn = np.ones(nb)
+    cmt = t[starts].copy()
+    cmy = y[:, starts].copy()
+    cmtt = np.zeros(nb)
+    cmty = np.zeros((naxes, nb))
+    cmyy = np.zeros((naxes, nb))
+    for k in range(1, kmax + 1):
+        m = nb - k + 1  # starts a = 0..m-1 have block a+k-1
+        j = np.arange(k - 1, k - 1 + m)
+        nA = cn[:m]
+        nB = float(w)
+        ntot = nA + nB
+        d_t = bmt[j] - cmt[:m]
+        d_y = bmy[:, j] - cmy[:, :m]
+        f = nA * nB / ntot
+        cmt = cmt[:m] + d_t * (nB / ntot)
+        cmy = cmy[:, :m] + d_y * (nB / ntot)
+        cmtt = cmtt[:m] + bmtt[j] + d_t * d_t * f
+        cmty = cmty[:, :m] + bmty[:, j] + d_t * d_y * f
+        cmyy = cmyy[:, :m] + bmyy[:, j] + d_y * d_y * f
+        cn = ntot
+        b1 = cmty / cmtt
+        ss_resid = np.maximum(cmyy - b1 * cmty, 0.0)
+        decision[:, :m, k - 1] = _decide(cmyy, ss_resid, params)
+        slope[:, :m, k - 1] = b1
+        icpt[:, :m, k - 1] = cmy - b1 * cmt
+    return _Windows(decision, slope, icpt, bs)
+
+
+# --------------------------------------------------------------------------------------------
+# Segmentation of one axis
+
+
+def _segment_one(t, y, axis, table: _Windows, params: PrimitiveParams, exact: bool,
+                 vdm: np.ndarray):
+    """Run the original's window loop (spec §3.2) over one axis; returns the raw rows
+    (without labels) as lists [avg, max, min, start, finish, slope]."""
+    w = params.window_length
+    n = t.shape[0]
+    last = n - 1
+    dec_tab = table.decision[axis]
+    kmax = dec_tab.shape[1] if dec_tab.ndim == 2 else 0
+    ext: dict[int, list] = {}  # start block -> [k, n, mt, my, Mtt, Mty, Myy] beyond kmax
+
+    def extended(a: int, k: int) -> tuple[int, float, float]:
+        """Decision and closed-form fit of a window longer than the vectorised table."""
+        _, bmt, bmy, bmtt, bmty, bmyy = table.block_stats
+        st = ext.get(a)
+        if st is None:
+            s0 = a * w
+            st = [0, 1.0, float(t[s0]), float(y[s0]), 0.0, 0.0, 0.0]
+        while st[0] < k:
+            j = a + st[0]
+            nA, nB = st[1], float(w)
+            ntot = nA + nB
+            d_t = float(bmt[j]) - st[2]
+            d_y = float(bmy[axis, j]) - st[3]
+            f = nA * nB / ntot
+            st = [st[0] + 1, ntot, st[2] + d_t * (nB / ntot), st[3] + d_y * (nB / ntot),
+                  st[4] + float(bmtt[j]) + d_t * d_t * f,
+                  st[5] + float(bmty[axis, j]) + d_t * d_y * f,
+                  st[6] + float(bmyy[axis, j]) + d_y * d_y * f]
+        ext[a] = st
+        b1 = st[5] / st[4]
+        ss_resid = max(st[6] - b1 * st[5], 0.0)
+        d = _decide_scalar(st[6], ss_resid, params)
+        return d, b1, st[3] - b1 * st[2]
+
+    def fit(s: int, e: int, a: int, k: int) -> tuple[float, float]:
+        if exact:
+            return polyfit_octave(t[s:e + 1], y[s:e + 1], vdm[s:e + 1])
+        if 1 <= k <= kmax and a < dec_tab.shape[0]:
+            return float(table.slope[axis, a, k - 1]), float(table.icpt[axis, a, k - 1])
+        if k > kmax:
+            _, b1, b0 = extended(a, k)
+            return b1, b0
+        tt, yy = t[s:e + 1], y[s:e + 1]
+        tm, ym = tt.mean(), yy.mean()
+        b1 = float(((tt - tm) * (yy - ym)).sum() / ((tt - tm) ** 2).sum())
+        return b1, float(ym - b1 * tm)
+
+    rows = []
+    a, k = 0, 1  # current window: samples [w*a, w*(a+k)]
+    div = params.zero_length_finish_divisor
+    while True:
+        end = w * (a + k)
+        if end > last:  # final window: never cut; last segment uses the raw data
+            s = w * a
+            slope, _ = fit(s, last, a, -1)
+            seg = y[s:]
+            mx, mn = float(seg.max()), float(seg.min())
+            rows.append(_stat_row(mx, mn, float(t[s]), float(t[last]), slope, div))
+            break
+        if k <= kmax:
+            d = int(dec_tab[a, k - 1])
+        else:
+            d = extended(a, k)[0]
+        if d == 2:
+            s = w * a
+            rsq = rsq_octave(t[s:end + 1], y[s:end + 1], params, vdm[s:end + 1])
+            d = 0 if rsq > params.fit_threshold else 1
+        if d == 0:
+            k += 1
+            continue
+        # cut: the segment takes the failing window's fit and slope (E-3)
+        s = w * a
+        slope, icpt = fit(s, end, a, k)
+        finish = end if k == 1 and a == 0 else end - w
+        f_first = float(t[s]) * slope + icpt
+        f_last = float(t[finish]) * slope + icpt
+        rows.append(_stat_row(max(f_first, f_last), min(f_first, f_last), float(t[s]),
+                              float(t[finish]), slope, div))
+        if k == 1 and a == 0:
+            a, k = 1, 1
+        else:
+            a, k = a + k - 1, 2
+    return rows
+
+
+def _stat_row(mx: float, mn: float, start: float, finish: float, slope: float,
+              div: float) -> list[float]:
+    if (mx >= 0 and mn >= 0) or (mx <= 0 and mn <= 0):
+        avg = (mx + mn) / 2
+    else:
+        avg = mx - (abs(mx) + abs(mn)) / 2
+    if start == finish:
+        finish = finish + finish / div
+    return [avg, mx, mn, start, finish, slope]
+
+
+def segment_raw(time_s: np.ndarray, values: np.ndarray, profile: Profile,
+                numerics: str = "octave") -> list[np.ndarray]:
+    """Unlabelled raw segments (m × 6: avg, max, min, start, finish, slope) of each column of
+    ``values`` ((n,) or (n, naxes)), all axes decided together."""
+    params = profile.primitives
+    t = np.ascontiguousarray(time_s, dtype=np.float64)
+    y = np.asarray(values, dtype=np.float64)
+    y2 = np.ascontiguousarray((y[:, None] if y.ndim == 1 else y).T)
+    if t.ndim != 1 or y2.shape[1] != t.shape[0]:
+        raise ValueError("time_s must be (n,) and values (n,) or (n, naxes)")
+    if t.shape[0] < 2:
+        raise ValueError(f"segmentation needs at least 2 samples, got {t.shape[0]}")
+    if numerics not in ("octave", "fast"):
+        raise ValueError(f"numerics must be 'octave' or 'fast', not {numerics!r}")
+    table = _window_table(t, y2, params)
+    exact = numerics == "octave"
+    vdm = vandermonde(t)
+    return [np.array(_segment_one(t, y2[j], j, table, params, exact, vdm), dtype=np.float64)
+            .reshape(-1, 6) for j in range(y2.shape[0])]
+
+
+# --------------------------------------------------------------------------------------------
+# Clean-up (spec §3.5)
+
+
+def _div(a: float, b: float) -> float:
+    """IEEE division as MATLAB does it (x/0 = ±Inf, 0/0 = NaN)."""
+    if b == 0.0:
+        if a == 0.0 or math.isnan(a):
+            return math.nan
+        return math.copysign(math.inf, a) * math.copysign(1.0, b)
+    return a / b
+
+
+def _delete_empty(rows: list[list[float]]) -> list[list[float]]:
+    if len(rows) <= 1:
+        return rows
+    return [r for r in rows if any(v != 0.0 for v in r)]
+
+
+def _merge_primitives(rows: list[list[float]], i: int, k: int, params: PrimitiveParams) -> None:
+    """The original's ``MergePrimitives(i, k)`` (0-based i)."""
+    zero = [0.0] * 7
+    if k <= 1:
+        a, b = rows[i], rows[i + 1]
+        a[_LABEL] = rows[i + k][_LABEL]
+        a[_AVG] = (a[_AVG] + b[_AVG]) / 2
+        a[_MAX] = max(a[_MAX], b[_MAX])
+        a[_MIN] = min(a[_MIN], b[_MIN])
+        a[_FINISH] = b[_FINISH]
+        a[_GRAD] = (a[_GRAD] + b[_GRAD]) / 2
+        rows[i + 1] = list(zero)
+        return
+    run = rows[i:i + k + 1]
+    denom = float(k + 1) if params.merge_divides_by_run_length else float(k)
+    avg_sum = 0.0
+    grad_sum = 0.0
+    for r in run:
+        avg_sum += r[_AVG]
+        grad_sum += r[_GRAD]
+    first = rows[i]
+    first[_AVG] = avg_sum / denom
+    first[_GRAD] = grad_sum / denom
+    first[_MAX] = max(r[_MAX] for r in run)
+    first[_MIN] = min(r[_MIN] for r in run)
+    first[_FINISH] = run[-1][_FINISH]
+    for j in range(i + 1, i + k + 1):
+        rows[j] = list(zero)
+
+
+def merge_repeated(raw: np.ndarray, params: PrimitiveParams) -> np.ndarray:
+    """Clean-up pass P1: runs of equal labels merged, until a sweep finds none."""
+    rows = _delete_empty([list(map(float, r)) for r in raw])
+    while True:
+        merged_any = False
+        r = len(rows)
+        i = 0
+        while i <= r - 2:
+            j = i + 1
+            k = 0
+            while j <= r - 1 and rows[i][_LABEL] == rows[j][_LABEL]:
+                j += 1
+                k += 1
+            if k == 0:
+                i += 1
+            else:
+                _merge_primitives(rows, i, k, params)
+                merged_any = True
+                i = i + 1 + k
+        rows = _delete_empty(rows)
+        if not merged_any:
+            break
+    return np.array(rows, dtype=np.float64).reshape(-1, 7)
+
+
+def merge_by_duration(merged: np.ndarray, params: PrimitiveParams) -> np.ndarray:
+    """Clean-up pass P2: a much shorter neighbour of similar amplitude is absorbed (one
+    sweep; only the first primitive of a pair is tested for impulses, E-12)."""
+    rows = [list(map(float, r)) for r in merged]
+    r = len(rows)
+    amp_hi = params.cleanup_amplitude_ratio
+    amp_lo = 1.0 / params.cleanup_amplitude_ratio
+    len_hi = params.cleanup_length_ratio
+    len_lo = 1.0 / params.cleanup_length_ratio
+    for i in range(r - 1):
+        x, nxt = rows[i], rows[i + 1]
+        if x[_LABEL] in (PIMP, NIMP):
+            continue
+        amp1 = abs(x[_MAX] - x[_MIN])
+        amp2 = abs(nxt[_MAX] - nxt[_MIN])
+        a = _div(amp2, amp1)
+        if a == 0.0 or a == math.inf:
+            continue
+        if a > amp_hi or a < amp_lo:
+            continue
+        d = _div(x[_FINISH] - x[_START], nxt[_FINISH] - nxt[_START])
+        if d == 0.0 or d == math.inf:
+            continue
+        if d > len_hi:
+            _merge_primitives(rows, i, 0, params)
+        elif d < len_lo:
+            _merge_primitives(rows, i, 1, params)
+    rows = _delete_empty(rows)
+    return np.array(rows, dtype=np.float64).reshape(-1, 7)
+
+
+# --------------------------------------------------------------------------------------------
+# Public entry points
+
+
+def label_segments(raw6: np.ndarray, axis_index: int, domain: float,
+                   params: PrimitiveParams) -> tuple[np.ndarray, GradientThresholds]:
+    """Append the gradient label column to unlabelled raw segments."""
+    th = axis_thresholds(axis_index, domain, params)
+    labels = classify_gradients(raw6[:, 5], th, params, axis_index)
+    return np.column_stack([raw6, labels]), th
+
+
+def primitives_from_raw(raw6: np.ndarray, axis_index: int, domain: float,
+                        profile: Profile) -> PrimitiveResult:
+    """Label and clean up raw segments of one axis."""
+    params = profile.primitives
+    raw, th = label_segments(raw6, axis_index, domain, params)
+    merged = merge_repeated(raw, params)
+    clean = merge_by_duration(merged, params)
+    return PrimitiveResult(axis_index, float(domain), th, raw, merged, clean)
+
+
+def segment_axis(time_s: np.ndarray, values: np.ndarray, axis_index: int, domain: float,
+                 profile: Profile, numerics: str = "octave") -> PrimitiveResult:
+    """Primitives of one axis: segmentation, statistics, labels, clean-up (spec §3).
+
+    ``time_s`` (n,) in s, ``values`` (n,) in N or Nm, ``axis_index`` 0..5 (Fx..Mz; 3..5 are
+    moments for the threshold scaling), ``domain`` from :func:`axis_domain`.
+    """
+    raw6 = segment_raw(time_s, values, profile, numerics)[0]
+    return primitives_from_raw(raw6, axis_index, domain, profile)
+
+
+def segment_axes(time_s: np.ndarray, wrench: np.ndarray, profile: Profile,
+                 numerics: str = "octave",
+                 domains: np.ndarray | None = None) -> list[PrimitiveResult]:
+    """Primitives of all columns of an (n, 6) wrench (Fx..Mz), decided together (faster than
+    six :func:`segment_axis` calls). ``domains`` default to :func:`axis_domains`."""
+    params = profile.primitives
+    if domains is None:
+        domains = axis_domains(wrench, params)
+    raws = segment_raw(time_s, wrench, profile, numerics)
+    return [primitives_from_raw(r, j, float(domains[j]), profile) for j, r in enumerate(raws)]
