@@ -182,6 +182,12 @@ _AXIS_FEATURES: tuple[FeatureSpec, ...] = tuple(
         FeatureSpec("{state}.{axis}.prim_grad_absmax",
                     "largest |dGradient| of a primitive in the window", "N/s or N·m/s",
                     "taxonomy"),
+        FeatureSpec("{state}.{axis}.prim_std",
+                    "overlap-weighted standard deviation of dAvg over the primitives in the"
+                    " window", "N or N·m", "taxonomy"),
+        FeatureSpec("{state}.{axis}.prim_grad_absmean",
+                    "overlap-weighted mean |dGradient| of the primitives in the window",
+                    "N/s or N·m/s", "taxonomy"),
         FeatureSpec("{state}.{axis}.prim_cons_share",
                     "share of the window covered by constant (cons) primitives", "1",
                     "taxonomy"),
@@ -305,6 +311,11 @@ def _weighted_mean(values: np.ndarray, weights: np.ndarray) -> float:
     return float(values.mean()) if values.size else 0.0
 
 
+def _weighted_std(values: np.ndarray, weights: np.ndarray) -> float:
+    mean = _weighted_mean(values, weights)
+    return math.sqrt(max(_weighted_mean((values - mean) ** 2, weights), 0.0))
+
+
 def axis_window_features(
     primitives: np.ndarray, compositions: np.ndarray, llbs: np.ndarray, lo: float, hi: float
 ) -> list[float]:
@@ -357,13 +368,15 @@ def axis_window_features(
             pmin,
             pmax - pmin,
             float(np.abs(p[:, _P_GRAD]).max()),
+            _weighted_std(p[:, _P_AVG], ov),
+            _weighted_mean(np.abs(p[:, _P_GRAD]), ov),
             float(ov[lbl == PRIM_CONS].sum() / length) if length > 0 else 0.0,
             float((lbl == PRIM_PIMP).sum()),
             float((lbl == PRIM_NIMP).sum()),
             float((p[imp, _P_MAX] - p[imp, _P_MIN]).max()) if imp.any() else 0.0,
         ]
     else:
-        out += [0.0] * 9
+        out += [0.0] * 11
     return out
 
 

@@ -1,0 +1,639 @@
+"""Leak-controlled evaluation protocol of the SnapVerifier (`rcbht evaluate --protocol`).
+
+(a) nested cross-validation inside each shared split: outer folds grouped so that a trial, its
+    aliases and its near-duplicate runs never straddle train and test; the verifier's own
+    model selection and calibration run inside each outer training fold (inner grouped CV);
+(b) cross-domain: fit on all of one split, test on the other;
+(c) leak controls, each reported: without the state-file feature group; with every recording
+    cut at the end of its capped Mating window before the taxonomy runs; every trial truncated
+    to the same length (the split's shortest recording); and a "recording length only" model;
+(d) our own sweeps, when a folder of simulated trials with a manifest is given.
+
+Beside the verifier, measured in the same run on the same trials: the state-file baselines
+("four times", "at least four times"), the original code's rule verdict (Octave oracle), our
+rule verdict (taxonomy HLBs), the pRCBHT (when `rcbht.prcbht` is available), and, as a warning
+only, "recording longer than 20 s".
+
+Trials that cannot be read or analysed (e.g. a corrupted wrench file) stay in the test sets and
+count as predicted failure (P(success)=0) for every taxonomy-based method.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from rcbht.features import FeatureExtractor, TaxonomyMatrices, feature_names
+from rcbht.verifier import SnapVerifier, parse_label
+
+SPLITS = ("hiro_sim", "real_hiro")
+VARIANTS = ("full", "no_state_features", "mating_cut", "equal_length")
+FAILED_STATE_MAP = {"1 Approach": "Rotation", "2 Rotation": "Rotation",
+                    "3 Insertion(Snap)": "Snap"}
+
+
+@dataclass
+class TrialRecord:
+    """One manifest row, with what the protocol needs."""
+
+    trial_id: str
+    split: str
+    source: str
+    label: int
+    path: Path
+    t_last: float
+    n_state_times: int
+    failed_state: str | None
+    aliases: tuple[str, ...] = ()
+    source_path: str = ""
+    duplicate_of: str = ""
+    deviation: tuple[str, str, str] = ("", "", "")
+    wrench_sha1: str = ""
+    original_all4: bool | None = None
+    group: int = -1
+
+
+def shared_data_root(explicit: str | os.PathLike | None = None) -> Path:
+    """`$SNAPSENSE_SHARED/data`, or `<repo>/../shared/data`."""
+    if explicit:
+        root = Path(explicit)
+        return root / "data" if (root / "data").is_dir() else root
+    env = os.environ.get("SNAPSENSE_SHARED")
+    base = Path(env) if env else Path(__file__).resolve().parents[1].parent / "shared"
+    return base / "data"
+
+
+def load_manifest(manifest: Path, split: str) -> list[TrialRecord]:
+    """Trial records of a manifest (label, source, aliases, duplicate_of ... columns)."""
+    rows = []
+    with manifest.open(newline="") as handle:
+        for r in csv.DictReader(handle):
+            folder = manifest.parent / r["trial_id"]
+            original = None
+            result = folder / "rcbht_octave" / "result.json"
+            if result.is_file():
+                res = json.loads(result.read_text())
+                original = bool(res.get("verdict_success_all4")) if res.get("status") == "ok" \
+                    else False
+            aliases = tuple(a.split("@")[0] for a in r.get("aliases", "").split(";") if a)
+            rows.append(TrialRecord(
+                trial_id=r["trial_id"], split=split, source=r.get("source", ""),
+                label=parse_label(r["label"]), path=folder,
+                t_last=float(r["t_last"]) if r.get("t_last") else math.nan,
+                n_state_times=int(r["n_state_times"]) if r.get("n_state_times") else 0,
+                failed_state=FAILED_STATE_MAP.get(r.get("failed_state", "")),
+                aliases=aliases, source_path=r.get("source_path", ""),
+                duplicate_of=r.get("duplicate_of", ""),
+                deviation=(r.get("dx", ""), r.get("dy", ""), r.get("dyaw", "")),
+                wrench_sha1=r.get("wrench_sha1", ""), original_all4=original,
+            ))
+    assign_groups(rows)
+    return rows
+
+
+def load_split(data_root: Path, split: str) -> list[TrialRecord]:
+    return load_manifest(Path(data_root) / split / "manifest.csv", split)
+
+
+def assign_groups(rows: list[TrialRecord]) -> None:
+    """Union-find groups: same wrench file, duplicate_of, an alias naming another trial's
+    folder (or sharing a folder name), or the same encoded deviation (dx, dy, dyaw) within a
+    source — near-duplicate runs of one deviation."""
+    parent = list(range(len(rows)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    def union(i: int, j: int) -> None:
+        a, b = find(i), find(j)
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+
+    keys: dict[tuple, int] = {}
+
+    def link(key: tuple, i: int) -> None:
+        if key in keys:
+            union(keys[key], i)
+        else:
+            keys[key] = i
+
+    for i, r in enumerate(rows):
+        link(("id", r.trial_id), i)
+        if r.wrench_sha1:
+            link(("sha", r.wrench_sha1), i)
+        if r.duplicate_of:
+            link(("id", r.duplicate_of), i)
+        for name in (r.source_path, *r.aliases):
+            if name:
+                link(("name", name.rstrip("/").split("/")[-1]), i)
+        if any(r.deviation):
+            link(("dev", r.source, *r.deviation), i)
+    roots = {find(i) for i in range(len(rows))}
+    index = {root: k for k, root in enumerate(sorted(roots))}
+    for i, r in enumerate(rows):
+        r.group = index[find(i)]
+
+
+# ---- features per variant ------------------------------------------------------------------
+
+
+def _read_state_times(folder: Path) -> list[float]:
+    from rcbht.trial import STATE_FILES, read_state_times
+
+    for name in STATE_FILES["R"]:
+        if (folder / name).is_file():
+            return list(read_state_times(folder / name)[0])
+    raise FileNotFoundError(f"{folder}: no R_State.dat or State.dat")
+
+
+def cut_time_for(variant: str, state_times: Sequence[float], t_last: float,
+                 extractor: FeatureExtractor, equal_length_s: float | None) -> float:
+    """Where the recording is cut before the taxonomy runs, for one leak-control variant."""
+    if variant == "mating_cut":
+        stub = TaxonomyMatrices({}, {}, {}, np.asarray(state_times, float), t_last)
+        return min(extractor.cut_time_s(stub), t_last)
+    if variant == "equal_length" and equal_length_s is not None:
+        return min(equal_length_s, t_last)
+    return t_last
+
+
+class MatrixSource:
+    """Where taxonomy matrices come from: "taxonomy" (our `analyze`) or "oracle" (dumps)."""
+
+    def __init__(self, kind: str = "taxonomy", profile: str | None = None) -> None:
+        if kind not in ("taxonomy", "oracle"):
+            raise ValueError(f"matrix source {kind!r}: expected taxonomy or oracle")
+        self.kind = kind
+        self.profile = profile
+        self.verdicts: dict[tuple[str, float], bool | None] = {}
+
+    def matrices(self, record: TrialRecord, cut_s: float) -> TaxonomyMatrices:
+        if self.kind == "oracle":
+            from rcbht.oracle_matrices import load_oracle_matrices
+
+            base = load_oracle_matrices(record.path, t_end_s=record.t_last)
+            times = _read_state_times(record.path)
+            return replace(base, state_times_s=np.asarray(times, float), t_end_s=cut_s)
+        from rcbht.features import matrices_from_taxonomy
+        from rcbht.taxonomy import analyze
+        from rcbht.trial import read_trial
+
+        trial = read_trial(record.path)
+        if cut_s < trial.t_end_s:
+            keep = trial.time_s <= cut_s + 1e-9
+            trial = replace(trial, time_s=trial.time_s[keep], wrench=trial.wrench[keep])
+        tax = analyze(trial, self.profile) if self.profile else analyze(trial)
+        verdict = getattr(tax, "verdict", None)
+        self.verdicts[(record.trial_id, cut_s)] = (
+            None if verdict is None else str(verdict).lower() in ("success", "true", "1"))
+        return matrices_from_taxonomy(tax, trial.state_times_s, trial.t_end_s, trial.name)
+
+
+@dataclass
+class VariantFeatures:
+    """Prefix feature matrices (n = 2, 3, 4 states) of a list of records; NaN rows = error."""
+
+    prefix: dict[int, np.ndarray]
+    ok: np.ndarray
+    errors: dict[str, str] = field(default_factory=dict)
+    lengths_s: np.ndarray | None = None
+
+
+def compute_features(records: Sequence[TrialRecord], variant: str, source: MatrixSource,
+                     extractor: FeatureExtractor, equal_length_s: float | None = None,
+                     progress: bool = False) -> VariantFeatures:
+    n_feat = len(feature_names())
+    prefix = {n: np.full((len(records), n_feat), np.nan) for n in (2, 3, 4)}
+    ok = np.zeros(len(records), dtype=bool)
+    lengths = np.zeros(len(records))
+    errors: dict[str, str] = {}
+    iterator: Sequence = records
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(records, desc=f"features[{variant}]", leave=False)
+    for i, rec in enumerate(iterator):
+        try:
+            times = _read_state_times(rec.path)
+            cut = cut_time_for(variant, times, rec.t_last, extractor, equal_length_s)
+            lengths[i] = cut
+            m = source.matrices(rec, cut)
+            for n in (2, 3, 4):
+                prefix[n][i] = extractor.transform_states(m, n)
+            ok[i] = True
+        except Exception as exc:  # noqa: BLE001 - any defect makes this trial unverifiable
+            errors[rec.trial_id] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+    return VariantFeatures(prefix, ok, errors, lengths)
+
+
+# ---- metrics -------------------------------------------------------------------------------
+
+
+def binary_metrics(y: np.ndarray, pred: np.ndarray, proba: np.ndarray | None = None) -> dict:
+    """Accuracy, balanced accuracy, Brier (if probabilities), confusion (positive=success)."""
+    y = np.asarray(y, int)
+    pred = np.asarray(pred, int)
+    tp = int(((y == 1) & (pred == 1)).sum())
+    fn = int(((y == 1) & (pred == 0)).sum())
+    tn = int(((y == 0) & (pred == 0)).sum())
+    fp = int(((y == 0) & (pred == 1)).sum())
+    rates = []
+    if tp + fn:
+        rates.append(tp / (tp + fn))
+    if tn + fp:
+        rates.append(tn / (tn + fp))
+    out = {
+        "n": int(len(y)), "accuracy": float((tp + tn) / len(y)) if len(y) else math.nan,
+        "balanced_accuracy": float(np.mean(rates)) if rates else math.nan,
+        "tpr": tp / (tp + fn) if tp + fn else None, "tnr": tn / (tn + fp) if tn + fp else None,
+        "confusion": {"tp": tp, "fn": fn, "tn": tn, "fp": fp},
+    }
+    if proba is not None:
+        out["brier"] = float(np.mean((np.asarray(proba, float) - y) ** 2))
+    return out
+
+
+def _per_source(records, y, pred, proba) -> dict:
+    out = {}
+    for src in sorted({r.source for r in records}):
+        idx = np.array([r.source == src for r in records])
+        out[src] = binary_metrics(y[idx], pred[idx], None if proba is None else proba[idx])
+    return out
+
+
+def summarise(records, pred, proba=None) -> dict:
+    y = np.array([r.label for r in records])
+    pred = np.asarray(pred, int)
+    proba = None if proba is None else np.asarray(proba, float)
+    res = binary_metrics(y, pred, proba)
+    res["per_source"] = _per_source(records, y, pred, proba)
+    return res
+
+
+# ---- methods -------------------------------------------------------------------------------
+
+
+def baseline_predictions(records: Sequence[TrialRecord]) -> dict[str, np.ndarray]:
+    """Rules that need no training (state file, original rule, recording length)."""
+    out = {
+        "baseline: state file has 4 times": np.array([r.n_state_times == 4 for r in records]),
+        "baseline: state file has >= 4 times": np.array([r.n_state_times >= 4 for r in records]),
+        "baseline: original rule (all 4 HLBs, Octave)": np.array(
+            [bool(r.original_all4) for r in records]),
+        "warning: recording longer than 20 s": np.array([r.t_last > 20.0 for r in records]),
+    }
+    return {k: v.astype(int) for k, v in out.items()}
+
+
+def outer_splits(records: Sequence[TrialRecord], n_splits: int, seed: int):
+    """Grouped, stratified outer folds (a group never straddles train and test)."""
+    from sklearn.model_selection import StratifiedGroupKFold
+
+    y = np.array([r.label for r in records])
+    g = np.array([r.group for r in records])
+    k = min(n_splits, *(len(np.unique(g[y == c])) for c in (0, 1)))
+    return list(StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=seed).split(
+        np.zeros(len(y)), y, g))
+
+
+def _fit_predict_verifier(params: Mapping, feats: VariantFeatures, y, groups, train, test):
+    """Fit a SnapVerifier on the readable training trials; P(success) for the test trials."""
+    tr = np.array([i for i in train if feats.ok[i]])
+    verifier = SnapVerifier(**params)
+    verifier.fit_features({n: feats.prefix[n][tr] for n in (2, 3, 4)}, y[tr], groups[tr])
+    proba = np.zeros(len(test))
+    okt = feats.ok[test]
+    if okt.any():
+        proba[okt] = verifier.predict_proba_features(feats.prefix[4][test][okt])[:, 1]
+    beliefs = np.zeros((len(test), 3))
+    if okt.any():
+        beliefs[okt] = verifier.state_beliefs_features(
+            {n: feats.prefix[n][test][okt] for n in (2, 3, 4)})
+    return proba, beliefs, verifier
+
+
+def _length_only(lengths, y, train, test) -> np.ndarray:
+    from sklearn.linear_model import LogisticRegression
+
+    X = np.log(np.maximum(lengths, 1e-3)).reshape(-1, 1)
+    if np.ptp(X[train]) == 0:
+        return np.full(len(test), float(np.mean(y[train])))
+    lr = LogisticRegression(max_iter=1000).fit(X[train], y[train])
+    return lr.predict_proba(X[test])[:, 1]
+
+
+def _failed_state_accuracy(records, verifier_pred, failed_named) -> dict:
+    idx = [i for i, r in enumerate(records)
+           if r.label == 0 and r.failed_state is not None and verifier_pred[i] == 0]
+    correct = sum(1 for i in idx if failed_named[i] == records[i].failed_state)
+    return {"n": len(idx), "correct": correct,
+            "accuracy": correct / len(idx) if idx else None}
+
+
+def _name_failed_states(feats: VariantFeatures, beliefs, proba, threshold=0.5):
+    names = feature_names()
+    i_reached = [names.index(f"{s}.reached") for s in ("Approach", "Rotation", "Snap", "Mating")]
+    helper = SnapVerifier(threshold=threshold)
+    out = []
+    for k in range(len(proba)):
+        if not feats.ok[k]:
+            out.append("Rotation")
+            continue
+        reached = [bool(feats.prefix[4][k, i] > 0.5) for i in i_reached]
+        out.append(helper.failed_state_from(reached, beliefs[k], proba[k] >= threshold))
+    return out
+
+
+PrcbhtFactory = Callable[[], object]
+
+
+def _prcbht_available():
+    try:
+        from rcbht.prcbht import PRCBHT  # noqa: F401
+    except Exception:  # noqa: BLE001
+        return None
+    return PRCBHT
+
+
+def _prcbht_predict(records, train, test) -> tuple[np.ndarray, str | None]:
+    """pRCBHT trained on the training fold's successes; its verdict on the test trials."""
+    PRCBHT = _prcbht_available()
+    if PRCBHT is None:
+        return np.zeros(len(test), int), "rcbht.prcbht not available"
+    from rcbht.trial import read_trial
+
+    def _read(i):
+        try:
+            return read_trial(records[i].path)
+        except Exception:  # noqa: BLE001
+            return None
+
+    try:
+        succ = [t for t in (_read(i) for i in train if records[i].label == 1) if t is not None]
+        model = PRCBHT().fit(succ)
+        pred = np.zeros(len(test), int)
+        for j, i in enumerate(test):
+            trial = _read(i)
+            if trial is None:
+                continue
+            verdict = model.predict(trial)
+            v = verdict.get("verdict") if isinstance(verdict, Mapping) else verdict
+            if isinstance(v, list | tuple):
+                v = v[0]
+            pred[j] = int(str(getattr(v, "verdict", v)).lower() == "success")
+        return pred, None
+    except Exception as exc:  # noqa: BLE001 - the protocol reports it instead of crashing
+        return np.zeros(len(test), int), f"{type(exc).__name__}: {exc}".splitlines()[0]
+
+
+# ---- the protocol --------------------------------------------------------------------------
+
+
+@dataclass
+class ProtocolConfig:
+    outer_folds: int = 5
+    seed: int = 0
+    source: str = "taxonomy"
+    verifier_params: dict = field(default_factory=dict)
+    variants: tuple[str, ...] = VARIANTS
+    with_prcbht: bool = True
+    progress: bool = True
+
+
+def _variant_params(variant: str, base: Mapping) -> dict:
+    params = dict(base)
+    if variant == "no_state_features":
+        params["use_state_features"] = False
+    return params
+
+
+def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] = SPLITS,
+                 sweeps: Sequence[Path] = ()) -> dict:
+    """Run (a)-(d); returns a JSON-able report (see `report_markdown`)."""
+    source = MatrixSource(config.source)
+    extractor = SnapVerifier(**config.verifier_params)._extractor()
+    records = {s: load_split(data_root, s) for s in splits}
+    for sweep in sweeps:
+        records[f"sweep:{Path(sweep).name}"] = load_manifest(Path(sweep) / "manifest.csv",
+                                                             f"sweep:{Path(sweep).name}")
+    report: dict = {"config": {**config.__dict__, "variants": list(config.variants)},
+                    "splits": {}, "cross_domain": {}, "errors": {}}
+    cache: dict[tuple[str, str], VariantFeatures] = {}
+
+    def feats_for(split: str, variant: str) -> VariantFeatures:
+        fv = "full" if variant == "no_state_features" else variant
+        key = (split, fv)
+        if key not in cache:
+            recs = records[split]
+            equal = min(r.t_last for r in recs) if fv == "equal_length" else None
+            cache[key] = compute_features(recs, fv, source, extractor, equal, config.progress)
+            report["errors"].setdefault(split, {}).update(cache[key].errors)
+        return cache[key]
+
+    for split, recs in records.items():
+        y = np.array([r.label for r in recs])
+        groups = np.array([r.group for r in recs])
+        folds = outer_splits(recs, config.outer_folds, config.seed)
+        split_rep: dict = {"n": len(recs), "n_groups": int(len(np.unique(groups))),
+                           "equal_length_s": min(r.t_last for r in recs), "variants": {}}
+        for variant in config.variants:
+            feats = feats_for(split, variant)
+            params = _variant_params(variant, config.verifier_params)
+            proba = np.zeros(len(recs))
+            beliefs = np.zeros((len(recs), 3))
+            length_p = np.zeros(len(recs))
+            prc = np.zeros(len(recs), int)
+            prc_err = None
+            for train, test in folds:
+                p, b, _ = _fit_predict_verifier(params, feats, y, groups, train, test)
+                proba[test], beliefs[test] = p, b
+                length_p[test] = _length_only(feats.lengths_s, y, train, test)
+                if config.with_prcbht and variant == "full":
+                    prc[test], prc_err = _prcbht_predict(recs, train, test)
+            pred = (proba >= 0.5).astype(int)
+            named = _name_failed_states(feats, beliefs, proba)
+            methods = {
+                "SnapVerifier": summarise(recs, pred, proba),
+                "recording length only (LR on log length)": summarise(
+                    recs, (length_p >= 0.5).astype(int), length_p),
+            }
+            methods["SnapVerifier"]["failed_state"] = _failed_state_accuracy(recs, pred, named)
+            if variant == "full":
+                for name, bp in baseline_predictions(recs).items():
+                    methods[name] = summarise(recs, bp)
+                our = [source.verdicts.get((r.trial_id, r.t_last)) for r in recs]
+                if any(v is not None for v in our):
+                    methods["baseline: our rule verdict (taxonomy HLBs)"] = summarise(
+                        recs, np.array([bool(v) for v in our], int))
+                if config.with_prcbht:
+                    if prc_err is None:
+                        methods["pRCBHT (trained on fold successes)"] = summarise(recs, prc)
+                    else:
+                        split_rep["prcbht_error"] = prc_err
+            split_rep["variants"][variant] = {
+                "methods": methods,
+                "predictions": {r.trial_id: float(v) for r, v in zip(recs, proba, strict=True)},
+            }
+        report["splits"][split] = split_rep
+
+    # (b) cross-domain
+    if len(splits) == 2:
+        for a, b in (splits, splits[::-1]):
+            fa, fb = feats_for(a, "full"), feats_for(b, "full")
+            ra, rb = records[a], records[b]
+            ya = np.array([r.label for r in ra])
+            ga = np.array([r.group for r in ra])
+            tr = np.flatnonzero(fa.ok)
+            v = SnapVerifier(**config.verifier_params).fit_features(
+                {n: fa.prefix[n][tr] for n in (2, 3, 4)}, ya[tr], ga[tr])
+            proba = np.zeros(len(rb))
+            if fb.ok.any():
+                proba[fb.ok] = v.predict_proba_features(fb.prefix[4][fb.ok])[:, 1]
+            report["cross_domain"][f"{a} -> {b}"] = {
+                "SnapVerifier": summarise(rb, (proba >= 0.5).astype(int), proba),
+                "chosen": v.candidate_,
+            }
+    return report
+
+
+# ---- report --------------------------------------------------------------------------------
+
+
+def _fmt(v) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+
+def _row(name: str, m: Mapping) -> str:
+    c = m["confusion"]
+    return (f"| {name} | {m['n']} | {_fmt(m['balanced_accuracy'])} | {_fmt(m['accuracy'])} | "
+            f"{_fmt(m.get('brier'))} | {c['tp']} / {c['fn']} / {c['tn']} / {c['fp']} |")
+
+
+HEADER = ("| method | n | balanced acc. | accuracy | Brier | TP / FN / TN / FP "
+          "(positive = success) |\n|---|---|---|---|---|---|")
+
+
+def report_markdown(report: Mapping) -> str:
+    lines = []
+    for split, rep in report["splits"].items():
+        lines.append(f"#### {split}: protocol (a), grouped nested CV "
+                     f"({rep['n']} trials, {rep['n_groups']} groups)\n")
+        for variant, vr in rep["variants"].items():
+            title = {
+                "full": "as recorded (state-file features on)",
+                "no_state_features": "leak control: without state-file features",
+                "mating_cut": "leak control: recording cut at the end of the capped Mating "
+                              "window (taxonomy re-run on the cut recording)",
+                "equal_length": f"leak control: every trial truncated to "
+                                f"{rep['equal_length_s']:g} s (the split's shortest recording)",
+            }[variant]
+            lines += [f"*{title}*\n", HEADER]
+            for name, m in vr["methods"].items():
+                lines.append(_row(name, m))
+            fs = vr["methods"]["SnapVerifier"].get("failed_state")
+            if fs and fs["n"]:
+                lines.append(f"\nFailed state named correctly: {fs['correct']}/{fs['n']} "
+                             "(failures whose state file shows where they stopped).")
+            per = vr["methods"]["SnapVerifier"]["per_source"]
+            lines.append("\nSnapVerifier per source: " + "; ".join(
+                f"{s}: acc {_fmt(m['accuracy'])} (n={m['n']})" for s, m in per.items()) + "\n")
+        if rep.get("prcbht_error"):
+            lines.append(f"pRCBHT not measured: {rep['prcbht_error']}\n")
+    if report.get("cross_domain"):
+        lines += ["#### protocol (b): cross-domain\n", HEADER]
+        for name, r in report["cross_domain"].items():
+            lines.append(_row(f"SnapVerifier {name} ({r['chosen']})", r["SnapVerifier"]))
+        lines.append("")
+    errs = {k: v for k, v in report.get("errors", {}).items() if v}
+    if errs:
+        lines.append("Unverifiable trials (counted as predicted failure): " + "; ".join(
+            f"{t}: {e}" for s in errs.values() for t, e in s.items()) + "\n")
+    return "\n".join(lines)
+
+
+def write_plots(report: Mapping, out_dir: Path) -> list[Path]:
+    """Calibration (reliability) plots and confusion matrices of the verifier per split."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for split, rep in report["splits"].items():
+        recs_label = {}
+        data_root = None
+        del data_root
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+        ax = axes[0]
+        ax.plot([0, 1], [0, 1], "k:", lw=1)
+        for variant, vr in rep["variants"].items():
+            preds = vr["predictions"]
+            labels = vr.get("labels")
+            if labels is None:
+                continue
+            p = np.array([preds[t] for t in labels])
+            y = np.array([labels[t] for t in labels])
+            bins = np.linspace(0, 1, 6)
+            idx = np.clip(np.digitize(p, bins) - 1, 0, 4)
+            xs, ys = [], []
+            for b in range(5):
+                sel = idx == b
+                if sel.any():
+                    xs.append(p[sel].mean())
+                    ys.append(y[sel].mean())
+            ax.plot(xs, ys, "o-", label=variant)
+            recs_label = labels
+        ax.set_xlabel("predicted P(success)")
+        ax.set_ylabel("observed success rate")
+        ax.set_title(f"{split}: calibration (outer-fold predictions)")
+        ax.legend(fontsize=8)
+        m = rep["variants"]["full"]["methods"]["SnapVerifier"]["confusion"]
+        cm = np.array([[m["tn"], m["fp"]], [m["fn"], m["tp"]]])
+        ax = axes[1]
+        ax.imshow(cm, cmap="Blues")
+        for i in range(2):
+            for j in range(2):
+                ax.text(j, i, str(cm[i, j]), ha="center", va="center", fontsize=14)
+        ax.set_xticks([0, 1], ["failure", "success"])
+        ax.set_yticks([0, 1], ["failure", "success"])
+        ax.set_xlabel("predicted")
+        ax.set_ylabel("label")
+        ax.set_title(f"{split}: confusion (as recorded, n={len(recs_label)})")
+        fig.tight_layout()
+        path = out_dir / f"verifier_{split}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def attach_labels(report: dict, data_root: Path) -> None:
+    """Add {trial_id: label} per variant (used by the calibration plot)."""
+    for split, rep in report["splits"].items():
+        labels = {r.trial_id: r.label for r in load_split(data_root, split)} \
+            if not split.startswith("sweep:") else None
+        for vr in rep["variants"].values():
+            if labels is not None:
+                vr["labels"] = {t: labels[t] for t in vr["predictions"]}
+
+
+def write_json(report: Mapping, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as handle:
+        json.dump(report, handle, indent=1, default=float)
+    os.replace(tmp, path)
