@@ -33,6 +33,8 @@ FILTER_VARIANTS = ("code", "paper")
 LOG_2PI = float(np.log(2.0 * np.pi))
 TAIL_CLAMP_HIGH = 0.999
 TAIL_CLAMP_LOW = 0.001
+BELIEF_FLOOR = 1e-300
+"""Smallest belief the recursive filter keeps (see :func:`run_paper`)."""
 
 
 def normalize(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -122,12 +124,16 @@ def step_paper(belief: np.ndarray, transition: np.ndarray, log_likelihood: np.nd
 
 
 def run_paper(transition: np.ndarray, prior: np.ndarray, mean: np.ndarray, var: np.ndarray,
-              z: np.ndarray, observed: np.ndarray, var_floor: float
-              ) -> tuple[np.ndarray, np.ndarray]:
+              z: np.ndarray, observed: np.ndarray, var_floor: float,
+              belief_floor: float = BELIEF_FLOOR) -> tuple[np.ndarray, np.ndarray]:
     """``paper-2012`` filter over a whole state.
 
     z (K, A) cumulative duration of the observed LLB [s]; observed (K, A) False where no
     usable LLB is current (then the step is a pure prediction). Starts from ``bel_0 = pi``.
+    ``belief_floor``: after each step every belief is at least this (then renormalised), so a
+    hypothesis whose belief would underflow to exactly 0 (never-seen LLBs are absorbing states
+    of the transition model) can still recover when the evidence favours it; it stands in for
+    log-space beliefs at a fraction of the cost.
     Returns beliefs (K, A, 6) and valid (K, A).
     """
     k_steps, n_axes = z.shape
@@ -151,5 +157,8 @@ def run_paper(transition: np.ndarray, prior: np.ndarray, mean: np.ndarray, var: 
         else:
             bel = np.where(ok[:, None], post / np.where(total > 0, total, 1.0), pred)
             valid[k] = ok
+        if belief_floor > 0.0:
+            bel = np.maximum(bel, belief_floor)
+            bel /= bel.sum(axis=-1, keepdims=True)
         out[k] = bel
     return out, valid
