@@ -6,9 +6,16 @@ the same matrix).  Sections: A.1/A.2 primitives and compositions, A.3/A.4 behavi
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
+
+from rcbht.labels import gradient_name
+from rcbht.profiles import Profile
 
 _MC_LETTERS = {1: "a", 2: "i", 3: "d", 4: "k", 5: "pc", 6: "nc", 7: "c", 8: "u", 9: "n"}
 _LLB_LETTERS = {1: "FX", 2: "CT", 3: "PS", 4: "PL", 5: "AL", 6: "SH", 7: "U", 8: "N"}
@@ -17,6 +24,89 @@ _LLB_LETTERS = {1: "FX", 2: "CT", 3: "PS", 4: "PL", 5: "AL", 6: "SH", 7: "U", 8:
 def _mc_letter(code: float) -> str:
     """``actionInt2actionLbl``: MC class code -> letters; any other value prints ``z``."""
     return _MC_LETTERS.get(int(code), "z") if float(code).is_integer() else "z"
+
+
+# ------------------------------------------------------------------------------------------
+# Atomic file output
+
+
+def write_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename, so
+    a reader never sees a half-written file; parent folders are created."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="ascii", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def output_name(kind: str, axis: str, arm: str = "R") -> str:
+    """Relative path of one of the original's files: ``Segments/Segement_Fx.txt`` (sic),
+    ``Composites/Composites_Fx.txt``, ``llBehaviors/llBehaviors_Fx.txt``; the left arm gets
+    ``_L`` before ``.txt`` (Appendix A)."""
+    stems = {"segments": ("Segments", "Segement"), "composites": ("Composites", "Composites"),
+             "llbehaviors": ("llBehaviors", "llBehaviors")}
+    folder, stem = stems[kind]
+    suffix = "_L" if arm == "L" else ""
+    return f"{folder}/{stem}_{axis}{suffix}.txt"
+
+
+# ------------------------------------------------------------------------------------------
+# A.1 Segments, A.2 Composites
+
+
+def format_segments(raw: np.ndarray, drop_first_iteration: bool) -> str:
+    """``Segement_<Axis>.txt`` (Appendix A.1) for the raw (pre-clean-up) ``statData`` (m x 7).
+
+    ``drop_first_iteration`` reproduces E-1 (profile ``rcbht-2016``): on a fresh run the
+    original deletes block 1 when it writes block 2, so a file with more than one block starts
+    at ``Iteration : 2``."""
+    rows = np.asarray(raw, dtype=float).reshape(-1, 7).tolist()
+    first = 2 if drop_first_iteration and len(rows) > 1 else 1
+    parts = []
+    for i in range(first, len(rows) + 1):
+        avg, mx, mn, start, finish, grad, lbl = rows[i - 1]
+        parts.append(
+            f"Iteration : {i}\nAverage   : {avg:.5f}\nMax Val   : {mx:.5f}\n"
+            f"Min Val   : {mn:.5f}\nStart     : {start:.5f}\nFinish    : {finish:.5f}\n"
+            f"Gradient  : {grad:.5f}\nGrad Label: {gradient_name(lbl)}  \n\n")
+    return "".join(parts)
+
+
+def format_composites(motcomps: np.ndarray) -> str:
+    """``Composites_<Axis>.txt`` (Appendix A.2) for a final ``motComps`` (m x 11)."""
+    parts = []
+    for i, row in enumerate(np.asarray(motcomps, dtype=float).reshape(-1, 11).tolist(), 1):
+        parts.append(
+            f"Iteration     : {i}\nLabel         : {_mc_letter(row[0])}\n"
+            f"Average Val   : {row[1]:.5f}\nRMS Val       : {row[2]:.5f}\n"
+            f"Amplitude Val : {row[3]:.5f}\nLabel 1       : {gradient_name(row[4])}\n"
+            f"Label 2       : {gradient_name(row[5])}\nt1Start       : {row[6]:.5f}\n"
+            f"t1End         : {row[7]:.5f}\nt2Start       : {row[8]:.5f}\n"
+            f"t2End         : {row[9]:.5f}\ntAvgIndex     : {row[10]:.5f}\n\n")
+    return "".join(parts)
+
+
+def write_segments(folder: str | os.PathLike, axis: str, raw: np.ndarray, profile: Profile,
+                   arm: str = "R") -> Path:
+    """Write ``<folder>/Segments/Segement_<Axis>[_L].txt`` as a fresh run of the original
+    (E-1 under ``profile.segments_writer_drops_first``)."""
+    text = format_segments(raw, profile.segments_writer_drops_first)
+    return write_atomic(Path(folder) / output_name("segments", axis, arm), text)
+
+
+def write_composites(folder: str | os.PathLike, axis: str, motcomps: np.ndarray,
+                     arm: str = "R") -> Path:
+    """Write ``<folder>/Composites/Composites_<Axis>[_L].txt``."""
+    return write_atomic(Path(folder) / output_name("composites", axis, arm),
+                        format_composites(motcomps))
 
 
 # ------------------------------------------------------------------------------------------
