@@ -173,7 +173,9 @@ class QPResolver:
         if x is None:
             kind = StepStatus.INFEASIBLE if "infeasible" in status else StepStatus.SOLVER_FAILED
             return self._fail(q, command, kind, f"{self.solver}: {status}")
-        x = _polish(P, c, lo, hi, x)
+        strict = _lexicographic_on_active_set(command.levels, dq_cmd, lo, hi, x)
+        if strict is not None:
+            x = strict
         dq = np.clip(x, lo, hi)  # solver tolerance must never cross a limit
         return self._ok(q, command, dq, note, solved=True)
 
@@ -225,7 +227,7 @@ class QPResolver:
             self._osqp = osqp.OSQP()
             self._osqp.setup(
                 Pu, c, sp.identity(n, format="csc"), lo, hi,
-                verbose=False, polish=False, warm_starting=True,
+                verbose=False, polishing=False, warm_starting=True,
                 eps_abs=self.eps, eps_rel=self.eps, max_iter=4000, check_termination=10,
             )
         else:
@@ -252,22 +254,41 @@ def _is_vec(q, n) -> bool:
     return isinstance(q, np.ndarray) and q.shape == (n,) and q.dtype == float
 
 
-def _polish(P, c, lo, hi, x, tol=1e-6):
-    """Exact solution on the active set guessed from an approximate one (osqp's tolerance)."""
+def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-6):
+    """Strict-priority solution on the active set guessed from the weighted QP's solution.
+
+    Joints at a bound in `x` stay there; the free joints solve the levels in order, each in
+    the nullspace of the ones before (exact task priority), the last level being dq_cmd.
+    Returns None when the result leaves the bounds (then the weighted solution is used).
+    """
     at_lo = x <= lo + tol * (1 + np.abs(lo))
     at_hi = ~at_lo & (x >= hi - tol * (1 + np.abs(hi)))
-    free = ~(at_lo | at_hi)
+    fixed = at_lo | at_hi
     z = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
-    if free.any():
-        rhs = -(c[free] + P[np.ix_(free, ~free)] @ z[~free])
-        try:
-            z[free] = np.linalg.solve(P[np.ix_(free, free)], rhs)
-        except np.linalg.LinAlgError:
-            return x
+    free = ~fixed
+    nf = int(free.sum())
+    if nf:
+        xf = np.zeros(nf)
+        N = np.eye(nf)
+        z_fixed = z[fixed]
+        for A, b in (*levels, (None, dq_cmd)):
+            if A is None:
+                Af, r = np.eye(len(dq_cmd))[:, free], b - z
+            else:
+                if A.shape[0] == 0:
+                    continue
+                Af, r = A[:, free], b - A[:, fixed] @ z_fixed
+            r = r - Af @ xf
+            M = Af @ N
+            u, s, vt = np.linalg.svd(M, full_matrices=False)
+            # rank relative to the level itself, not to what the projection left of it
+            keep = s > 1e-9 * max(float(np.sqrt((Af * Af).sum())), 1e-300)
+            if not keep.any():
+                continue
+            u, s, vt = u[:, keep], s[keep], vt[keep]
+            xf = xf + N @ (vt.T @ ((u.T @ r) / s))
+            N = N - N @ (vt.T @ vt)
+        z[free] = xf
     if np.any(z < lo - 1e-9) or np.any(z > hi + 1e-9):
-        return x
-    # KKT sign check: multipliers of active bounds must push inward
-    grad = P @ z + c
-    if np.any(grad[at_lo] < -1e-7) or np.any(grad[at_hi] > 1e-7):
-        return x
+        return None
     return z
