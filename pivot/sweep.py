@@ -325,23 +325,12 @@ class TrialRow:
 
 
 def hook_engagement(trial_json: dict) -> dict[str, bool]:
-    """Per-hook engagement from a pivot ``trial.json`` (a mapping or a list of hook records)."""
-    for key in ("hooks_engaged", "engagement", "hook_engagement", "hooks"):
-        value = trial_json.get(key)
-        if isinstance(value, dict):
-            out = {}
-            for name, v in value.items():
-                out[str(name)] = bool(v.get("engaged")) if isinstance(v, dict) else bool(v)
-            return out
-        if isinstance(value, list):
-            out = {}
-            for i, v in enumerate(value):
-                if isinstance(v, dict):
-                    out[str(v.get("name", v.get("hook", i)))] = bool(v.get("engaged"))
-                else:
-                    out[f"hook{i}"] = bool(v)
-            return out
-    return {}
+    """Per-hook engagement (hook name -> engaged) from a pivot ``trial.json``.
+
+    Read from the simulator's ground truth: ``ground_truth.hooks`` = [{"name", "engaged"}, ...].
+    """
+    hooks = (trial_json.get("ground_truth") or {}).get("hooks") or []
+    return {str(h.get("name", i)): bool(h.get("engaged")) for i, h in enumerate(hooks)}
 
 
 def _abort_reason(trial_json: dict) -> str:

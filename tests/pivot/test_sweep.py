@@ -62,7 +62,9 @@ class FakeTrial:
         time.sleep(self.delay_s)
         trial = {"seed": spec.seed, "outcome": "success" if success else "failure",
                  "failed_state": None if success else "Snap",
-                 "hooks_engaged": {"left": success, "right": success or spec.dy_m > 0},
+                 "ground_truth": {"hooks": [
+                     {"name": "left", "engaged": success},
+                     {"name": "right", "engaged": success or spec.dy_m > 0}]},
                  "abort_reason": None}
         (trial_dir / "trial.json").write_text(json.dumps(trial, indent=1))
 
@@ -138,7 +140,7 @@ def test_manifest_and_logs_identical_whatever_the_workers(tmp_path):
         assert float(row["dx_m"]) == spec.dx_m and float(row["dyaw_rad"]) == spec.dyaw_rad
         assert row["outcome"] == trial["outcome"] and row["status"] == "ok"
         assert row["failed_state"] == (trial["failed_state"] or "")
-        assert row["engaged_left"] == str(int(trial["hooks_engaged"]["left"]))
+        assert row["engaged_left"] == str(int(trial["ground_truth"]["hooks"][0]["engaged"]))
     assert {r["outcome"] for r in rows} == {"success", "failure"}
     wall = manifest_rows(tmp_path / "w1", drop=())
     assert all(float(r["wall_s"]) >= 0 for r in wall)
