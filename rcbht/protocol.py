@@ -25,7 +25,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -208,6 +208,7 @@ class VariantFeatures:
     ok: np.ndarray
     errors: dict[str, str] = field(default_factory=dict)
     lengths_s: np.ndarray | None = None
+    llb_trials: list = field(default_factory=list)  # rcbht.state_llbs.LLBTrial or None
 
 
 def compute_features(records: Sequence[TrialRecord], variant: str, source: MatrixSource,
@@ -218,6 +219,7 @@ def compute_features(records: Sequence[TrialRecord], variant: str, source: Matri
     ok = np.zeros(len(records), dtype=bool)
     lengths = np.zeros(len(records))
     errors: dict[str, str] = {}
+    llb_trials: list = []
     iterator: Sequence = records
     if progress:
         from tqdm import tqdm
@@ -232,9 +234,21 @@ def compute_features(records: Sequence[TrialRecord], variant: str, source: Matri
             for n in (2, 3, 4):
                 prefix[n][i] = extractor.transform_states(m, n)
             ok[i] = True
+            llb_trials.append(_llb_trial(m, times, cut))
         except Exception as exc:  # noqa: BLE001 - any defect makes this trial unverifiable
             errors[rec.trial_id] = f"{type(exc).__name__}: {exc}".splitlines()[0]
-    return VariantFeatures(prefix, ok, errors, lengths)
+            llb_trials.append(None)
+    return VariantFeatures(prefix, ok, errors, lengths, llb_trials)
+
+
+def _llb_trial(m: TaxonomyMatrices, times: Sequence[float], t_end: float):
+    """The same LLBs as the pRCBHT's input type (so both models see identical taxonomies)."""
+    try:
+        from rcbht.state_llbs import LLBTrial
+    except ImportError:
+        return None
+    return LLBTrial(m.name, {a: np.asarray(v, float) for a, v in m.llbs.items()},
+                    tuple(float(v) for v in times), float(t_end))
 
 
 # ---- metrics -------------------------------------------------------------------------------
@@ -355,9 +369,6 @@ def _name_failed_states(feats: VariantFeatures, beliefs, proba, threshold=0.5):
     return out
 
 
-PrcbhtFactory = Callable[[], object]
-
-
 def _prcbht_available():
     try:
         from rcbht.prcbht import PRCBHT  # noqa: F401
@@ -366,32 +377,20 @@ def _prcbht_available():
     return PRCBHT
 
 
-def _prcbht_predict(records, train, test) -> tuple[np.ndarray, str | None]:
-    """pRCBHT trained on the training fold's successes; its verdict on the test trials."""
+def _prcbht_predict(feats: VariantFeatures, y, train, test) -> tuple[np.ndarray, str | None]:
+    """pRCBHT (default profile) trained on the training fold's successes, on the same LLBs."""
     PRCBHT = _prcbht_available()
     if PRCBHT is None:
         return np.zeros(len(test), int), "rcbht.prcbht not available"
-    from rcbht.trial import read_trial
-
-    def _read(i):
-        try:
-            return read_trial(records[i].path)
-        except Exception:  # noqa: BLE001
-            return None
-
     try:
-        succ = [t for t in (_read(i) for i in train if records[i].label == 1) if t is not None]
+        succ = [feats.llb_trials[i] for i in train
+                if y[i] == 1 and feats.llb_trials[i] is not None]
         model = PRCBHT().fit(succ)
         pred = np.zeros(len(test), int)
         for j, i in enumerate(test):
-            trial = _read(i)
-            if trial is None:
+            if feats.llb_trials[i] is None:
                 continue
-            verdict = model.predict(trial)
-            v = verdict.get("verdict") if isinstance(verdict, Mapping) else verdict
-            if isinstance(v, list | tuple):
-                v = v[0]
-            pred[j] = int(str(getattr(v, "verdict", v)).lower() == "success")
+            pred[j] = int(model.predict(feats.llb_trials[i])["verdict"] == "success")
         return pred, None
     except Exception as exc:  # noqa: BLE001 - the protocol reports it instead of crashing
         return np.zeros(len(test), int), f"{type(exc).__name__}: {exc}".splitlines()[0]
@@ -460,7 +459,7 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
                 proba[test], beliefs[test] = p, b
                 length_p[test] = _length_only(feats.lengths_s, y, train, test)
                 if config.with_prcbht and variant == "full":
-                    prc[test], prc_err = _prcbht_predict(recs, train, test)
+                    prc[test], prc_err = _prcbht_predict(feats, y, train, test)
             pred = (proba >= 0.5).astype(int)
             named = _name_failed_states(feats, beliefs, proba)
             methods = {
