@@ -111,7 +111,7 @@ def _delete_empty_rows(rows: list[list[float]]) -> list[list[float]]:
     """``DeleteEmptyRows``: drop all-zero rows; a 1-row table is returned untouched (E-31)."""
     if len(rows) <= 1:
         return rows
-    return [r for r in rows if any(v != 0.0 for v in r)]
+    return [r for r in rows if r[COL_LABEL] or any(r)]  # any(): C-speed test for a non-zero
 
 
 def _to_array(rows: list[list[float]]) -> np.ndarray:

@@ -139,3 +139,61 @@ def format_hlbehaviors(vector: Sequence[int]) -> str:
     if len(vector) >= 5:
         return ""
     return "".join(f"{int(v)}\t" for v in vector)
+
+
+# ------------------------------------------------------------------------------------------
+# A whole trial: Segments/, Composites/, llBehaviors/, hlBehaviors/, rcbht.json
+
+
+def taxonomy_files(taxonomy) -> dict[str, str]:
+    """Relative path -> text of every file of a trial's output folder (``rcbht.json`` included).
+
+    ``taxonomy`` is a :class:`rcbht.taxonomy.Taxonomy`; the left arm gets ``_L`` names."""
+    import json
+
+    arm = taxonomy.trial.arm
+    drop_first = taxonomy.profile.segments_writer_drops_first
+    files: dict[str, str] = {}
+    for axis, ax in taxonomy.axes.items():
+        files[output_name("segments", axis, arm)] = format_segments(ax.raw_primitives,
+                                                                    drop_first)
+        files[output_name("composites", axis, arm)] = format_composites(ax.compositions)
+        files[output_name("llbehaviors", axis, arm)] = format_llbehaviors(ax.llbs)
+    # Like the original, no hlBehaviors file when the HLB layer could not run (E-33).
+    if taxonomy.hlb is not None:
+        suffix = "_L" if arm == "L" else ""
+        files[f"hlBehaviors/hlBehaviors{suffix}.txt"] = format_hlbehaviors(taxonomy.hlb)
+    files["rcbht.json"] = json.dumps(taxonomy.to_json(), indent=1) + "\n"
+    return files
+
+
+def write_taxonomy(taxonomy, out_dir: str | os.PathLike, *, plot: bool = False) -> Path:
+    """Write a trial's output folder ``out_dir`` (see :func:`taxonomy_files`; with ``plot``
+    also ``rcbht.png``) atomically: everything goes to a temporary sibling folder, which then
+    replaces ``out_dir`` (an existing ``out_dir`` is replaced whole).  Returns ``out_dir``."""
+    import shutil
+
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".tmp", dir=out_dir.parent))
+    try:
+        for rel, text in taxonomy_files(taxonomy).items():
+            path = tmp / rel
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with open(path, "w", encoding="ascii", newline="") as fh:
+                fh.write(text)
+        if plot:
+            from rcbht.plot import plot_taxonomy
+
+            plot_taxonomy(taxonomy, tmp / "rcbht.png")
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.{os.getpid()}.old")
+            os.replace(out_dir, old)
+            os.replace(tmp, out_dir)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir

@@ -1,0 +1,131 @@
+"""RCBHT speed over the authors' trials: all layers, six axes, per trial.
+
+Prints ONE JSON line with ``layers_median_ms`` (median ms per trial of ``rcbht.analyze``:
+primitives, compositions, LLBs, HLB; reading the files is not timed), ``trials_per_s``,
+``n_trials``, ``layers_median_ms_2000`` (median over trials of 1,800-2,200 samples; target
+<= 20 ms), and per-layer medians ``layer_median_ms``.  Trials come from
+``$SNAPSENSE_SHARED/data`` or ``<repo>/../shared/data``, else from the shipped fixtures.
+
+Structure: one ``bench_<stage>(trials) -> dict`` function per stage, merged in ``main``; add a
+stage (e.g. ``full_median_ms``, ``verifier_median_ms``) as one more function and one line in
+``STAGES``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from rcbht import behaviours, compositions, hlb, primitives  # noqa: E402
+from rcbht.profiles import get_profile  # noqa: E402
+from rcbht.taxonomy import analyze  # noqa: E402
+from rcbht.trial import Trial, find_trials, read_trial, trial_state_vector  # noqa: E402
+
+
+def trial_folders(limit: int | None = None) -> list[Path]:
+    env = os.environ.get("SNAPSENSE_SHARED")
+    shared = Path(env) if env else REPO.parent / "shared"
+    roots = [shared / "data" / s for s in ("hiro_sim", "real_hiro")]
+    roots = [r for r in roots if r.is_dir()] or [REPO / "tests" / "fixtures" / "authors"]
+    folders = find_trials(roots)
+    return folders[:limit] if limit else folders
+
+
+def load_trials(folders: list[Path]) -> list[Trial]:
+    trials = []
+    for d in folders:
+        try:
+            trials.append(read_trial(d))
+        except Exception:  # defective inputs (3 of the shared trials) are not timed
+            continue
+    return trials
+
+
+def _median_ms(times_s: list[float]) -> float:
+    return round(1000.0 * statistics.median(times_s), 3)
+
+
+def bench_layers(trials: list[Trial], repeats: int = 1) -> dict:
+    """``analyze`` per trial (best of ``repeats``)."""
+    profile = get_profile("rcbht-2016")
+    analyze(trials[0], profile)  # warm-up (imports, caches)
+    per_trial, sizes = [], []
+    start = time.perf_counter()
+    for trial in trials:
+        best = float("inf")
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            try:
+                analyze(trial, profile)
+            except Exception:
+                break
+            best = min(best, time.perf_counter() - t0)
+        if best < float("inf"):
+            per_trial.append(best)
+            sizes.append(trial.n_samples)
+    total = time.perf_counter() - start
+    near_2000 = [t for t, n in zip(per_trial, sizes, strict=True) if 1800 <= n <= 2200]
+    return {
+        "layers_median_ms": _median_ms(per_trial),
+        "trials_per_s": round(len(per_trial) * repeats / total, 2),
+        "n_trials": len(per_trial),
+        "layers_median_ms_2000": _median_ms(near_2000) if near_2000 else None,
+        "n_trials_2000": len(near_2000),
+        "median_samples": int(statistics.median(sizes)),
+    }
+
+
+def bench_per_layer(trials: list[Trial]) -> dict:
+    """Median ms per trial of each layer separately (where the time goes)."""
+    profile = get_profile("rcbht-2016")
+    acc: dict[str, list[float]] = {"primitives": [], "compositions": [], "llbs": [], "hlb": []}
+    for trial in trials:
+        try:
+            sd = trial_state_vector(trial)
+            t0 = time.perf_counter()
+            prims = primitives.segment_axes(trial.time_s, trial.wrench, profile)
+            t1 = time.perf_counter()
+            mcs = [compositions.composition_stages(p.clean, sd, profile)[-1] for p in prims]
+            t2 = time.perf_counter()
+            llbs = [behaviours.low_level_behaviours(m, profile.behaviours).final for m in mcs]
+            t3 = time.perf_counter()
+            try:
+                hlb.high_level_behaviours(llbs, sd, profile.hlb)
+            except hlb.HLBStateAssignmentError:
+                pass
+            t4 = time.perf_counter()
+        except Exception:
+            continue
+        for key, dt in zip(acc, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+            acc[key].append(dt)
+    return {"layer_median_ms": {k: _median_ms(v) for k, v in acc.items() if v}}
+
+
+STAGES: list[Callable[[list[Trial]], dict]] = [bench_layers, bench_per_layer]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--limit", type=int, default=None, help="use the first N trials only")
+    args = parser.parse_args(argv)
+    trials = load_trials(trial_folders(args.limit))
+    if not trials:
+        raise SystemExit("rcbht_speed: no trials found")
+    result: dict = {}
+    for stage in STAGES:
+        result.update(stage(trials))
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
