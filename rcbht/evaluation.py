@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from rcbht.state_llbs import LLBTrial
+from rcbht.training import TrainingError
 
 BASELINES = ("state_file_four_times", "state_file_at_least_four", "original_rule", "our_rule",
              "longer_than_20s")
@@ -210,10 +211,12 @@ def load_trial(trial_dir: Path, label: TrialLabel | None, taxonomy_profiles: Seq
 # ---------------------------------------------------------------------------------------------
 # Protocol
 
-def pick_training(trials: Sequence[TestTrial], n_successes: int | None, n_failures: int
-                  ) -> list[TestTrial]:
-    """The deterministic training subset (see module docstring)."""
-    labelled = [t for t in trials if t.label is not None and t.error is None]
+def pick_training(trials: Sequence[TestTrial], n_successes: int | None, n_failures: int,
+                  source: str | None = None) -> list[TestTrial]:
+    """The deterministic training subset (see module docstring); ``source`` keeps only
+    trials of that manifest source (e.g. ``SIM_HIRO_ONE_SA_SUCCESS``)."""
+    labelled = [t for t in trials if t.label is not None and t.error is None
+                and (source is None or t.label.source == source)]
     succ = sorted((t for t in labelled if t.label.success), key=lambda t: t.trial_id)
     if n_successes is not None:
         succ = [t for t in succ if t.n_state_times == 4][:n_successes]
@@ -266,6 +269,7 @@ def _summarise(test: Sequence[TestTrial], verdicts: Mapping[str, bool | None],
 def evaluate(train_dirs: Sequence[Path], test_dirs: Sequence[Path], labels: Mapping[str,
              TrialLabel], profiles: Sequence[str], n_train_successes: int | None = 7,
              n_train_failures: int = 0, llb_source: str = "taxonomy",
+             train_source: str | None = None,
              progress: Callable[[Iterable], Iterable] = lambda x: x) -> EvaluationReport:
     """Fit each profile on the training subset, judge the rest of the test folders."""
     from rcbht.prcbht import PRCBHT
@@ -283,7 +287,8 @@ def evaluate(train_dirs: Sequence[Path], test_dirs: Sequence[Path], labels: Mapp
     all_dirs = list(dict.fromkeys([*train_dirs, *test_dirs]))
     for d in progress(all_dirs):
         load(d)
-    train = pick_training([load(d) for d in train_dirs], n_train_successes, n_train_failures)
+    train = pick_training([load(d) for d in train_dirs], n_train_successes, n_train_failures,
+                          train_source)
     if not any(t.label is None or t.label.success for t in train):
         raise EvaluationError("no successful training trial in the --train folders")
     train_ids = {t.trial_id for t in train}
@@ -300,7 +305,13 @@ def evaluate(train_dirs: Sequence[Path], test_dirs: Sequence[Path], labels: Mapp
         tp = get_settings(prof).taxonomy_profile
         model = PRCBHT(prof, llb_source=llb_source)
         y = [t.label.success if t.label else True for t in train]
-        model.fit([t.llb[tp] for t in train], y)
+        try:
+            model.fit([t.llb[tp] for t in train], y)
+        except TrainingError as exc:
+            if prof != "cv":
+                raise
+            models[prof] = {"skipped": str(exc)}
+            continue
         models[prof] = {"thresholds": model.thresholds_,
                         "settings": model.settings_.to_json(),
                         "cv_chosen": (model.cv_results_ or {}).get("chosen"),
@@ -338,6 +349,9 @@ def report_markdown(report: EvaluationReport) -> str:
     if report.models:
         lines += ["| profile | θ Rotation | θ Snap | θ Mating | setting |", "|---|---|---|---|---|"]
         for prof, m in report.models.items():
+            if "skipped" in m:
+                lines.append(f"| {prof} | – | – | – | skipped: {m['skipped']} |")
+                continue
             th = m["thresholds"]
             s = m["settings"]
             desc = (f"filter {s['filter']}, keys {s['key_table']}, L {s['window']}, "

@@ -182,9 +182,12 @@ def sample_times(window: StateWindow, period_s: float, first_state: bool) -> np.
     """
     if not window.reached:
         return np.zeros(0)
+    # Times as the log prints them (multiples of the period, rounded to 1 ns), so that a
+    # period read as the median of file differences (0.00499999...) gives the same grid.
+    period_s = round(period_s, 9)
     i0 = int(round(window.start_s / period_s)) + (1 if first_state else 0)
     i1 = int(round(window.end_s / period_s))
-    return np.arange(i0, i1 + 1) * period_s
+    return np.round(np.arange(i0, i1 + 1) * period_s, 9)
 
 
 def current_llb(entries: np.ndarray, t: np.ndarray) -> np.ndarray:
