@@ -132,9 +132,34 @@ def _add_analyze(sub: argparse._SubParsersAction) -> None:
 
 
 # ------------------------------------------------------------------------------------------
+# rcbht train | verify | evaluate (pRCBHT, issue 12; implemented in rcbht.prcbht_cli)
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    from .prcbht_cli import add_train
+
+    add_train(sub)
+
+
+def _add_verify(sub: argparse._SubParsersAction) -> None:
+    from .prcbht_cli import add_verify
+
+    add_verify(sub)
+
+
+def _add_evaluate(sub: argparse._SubParsersAction) -> None:
+    from .prcbht_cli import add_evaluate
+
+    add_evaluate(sub)
+
+
+# ------------------------------------------------------------------------------------------
 
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_analyze,
+    _add_train,
+    _add_verify,
+    _add_evaluate,
 ]
 """Registration functions, one per subcommand (add yours here)."""
 

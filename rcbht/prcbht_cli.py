@@ -106,6 +106,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     from rcbht.svl import PAPER_THRESHOLDS, SVLError
     from rcbht.training import TrainingError
 
+    if getattr(args, "model_type", "prcbht") == "verifier":
+        from rcbht.verifier_cli import cmd_train_verifier
+
+        return cmd_train_verifier(args)
     dirs = _trial_dirs(args.trial_dirs)
     labels = _labels(args, dirs)
     try:
@@ -163,6 +167,9 @@ def add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--source", help="only labelled trials of this manifest source "
                    "(e.g. SIM_HIRO_ONE_SA_SUCCESS)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--model-type", choices=("prcbht", "verifier"), default="prcbht",
+                   help="prcbht (default, this issue's model) or verifier (SnapVerifier, "
+                   "rcbht.verifier_cli)")
     _add_setting_options(p)
     _add_source_option(p)
     p.set_defaults(func=cmd_train)
@@ -190,6 +197,10 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if not model_path.is_file():
         raise _error(f"{model_path}: no model file" + ("" if args.model else
                      f" (build the bundled one with: {BUNDLED_COMMAND}, or give --model)"))
+    from rcbht.verifier_cli import cmd_verify_verifier, is_verifier_model
+
+    if is_verifier_model(model_path):
+        return cmd_verify_verifier(args, model_path)
     try:
         model = PRCBHT.load(model_path)
     except ModelError as exc:
@@ -237,6 +248,9 @@ def add_verify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plot-dir", default="rcbht_verify", help="folder for --plot PNGs")
     p.add_argument("--llb-source", choices=("taxonomy", "octave"), default=None,
                    help="where the LLBs come from (default: the model's, normally taxonomy)")
+    p.add_argument("--explain", action="store_true",
+                   help="(verifier models) list the features that drove each verdict")
+    p.add_argument("--top", type=int, default=8, help="(verifier models) features to list")
     p.set_defaults(func=cmd_verify)
 
 
@@ -249,6 +263,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from rcbht.svl import SVLError
     from rcbht.training import TrainingError
 
+    if getattr(args, "protocol", False):
+        from rcbht.verifier_cli import cmd_evaluate_protocol
+
+        return cmd_evaluate_protocol(args)
+    if not args.train or not args.test:
+        raise _error("--train and --test are required (unless --protocol)")
     for prof in args.profile:
         if prof not in PROFILES:
             raise _error(f"--profile: unknown profile {prof!r}; choose from "
@@ -287,8 +307,8 @@ def add_evaluate(sub: argparse._SubParsersAction) -> None:
         "state count misleads, beside the baselines (state file has four / at least four "
         "times, the original's rule verdict, our rule verdict, and, as a warning only, "
         "recording longer than 20 s).")
-    p.add_argument("--train", nargs="+", required=True, metavar="DIR")
-    p.add_argument("--test", nargs="+", required=True, metavar="DIR")
+    p.add_argument("--train", nargs="+", metavar="DIR", help="training trial folders")
+    p.add_argument("--test", nargs="+", metavar="DIR", help="test trial folders")
     p.add_argument("--labels", nargs="+", help="manifest CSV(s) (default: manifest.csv beside "
                    "the trial folders)")
     p.add_argument("--profile", nargs="+", default=list(PROFILES),
@@ -302,6 +322,9 @@ def add_evaluate(sub: argparse._SubParsersAction) -> None:
                    "(e.g. SIM_HIRO_ONE_SA_SUCCESS)")
     p.add_argument("--out", help="folder for report.md, report.json and confusion.png")
     _add_source_option(p)
+    from rcbht.verifier_cli import add_protocol_options
+
+    add_protocol_options(p)
     p.set_defaults(func=cmd_evaluate)
 
 
