@@ -1,0 +1,478 @@
+"""The PyBullet world: HIRO + table + female tray + male cover in the right hand, with a wrist
+force-torque sensor and ground truth of the snap engagement.
+
+Units SI (m, rad, N, N m, s). World frame = W = HIRO's WAIST frame (+x forward, +y left,
++z up, hiro.md 2); the WAIST origin is the world origin. The tray frame F sits at
+`FEMALE_FRAME_IN_WAIST` = (0.31071, -0.17180, 0.05075) with R = I, on a table whose top is at
+z = 0.0365 (hiro.md 7.1).
+
+How the robot is simulated (snap-sim.md 9, measured there): the arm is *kinematic*. Joint
+commands (position or velocity) are tracked by an ideal servo limited to the joint
+velocity limits and joint ranges; the right wrist-roll link RARM_LINK5 follows the forward
+kinematics (Pinocchio on our URDF), and the hand chain is a separate floating body held at
+that pose by a moving JOINT_FIXED constraint, updated every physics step. A dynamic arm in
+the solve runs at 3-6x real time and biases the snap signature; this configuration
+reproduces the reference signature at the highest speed. The HIRO body is in the world for
+pictures only: its collisions are off and its joints are set from the kinematic state.
+
+Hand chain (robots.parts.HandMount): hand base (= RARM_LINK5) -> wrist compliance along the
+tool axis (RARM_LINK5 +x; spring 20 kN/m, zeta 0.3, snap-sim.md 3.5: it stands for the arm's
+servo compliance and makes the snap drop and the seated level physical) -> flange 0.3 kg ->
+FIXED sensor joint -> r_wrist_ft -> male part (frame M) -> hooks.
+
+Wrench sign convention (pivot.md 4.3): the wrench *exerted on the robot* (the sensor's parent
+side) by the hand and everything touching it: the environment's contact reaction plus the
+tool weight and inertia. Pressing the part down onto the tray gives a positive upward force
+(+z_W, about +x_S at the nominal attitude); a freely hanging tool reads its weight pointing
+down (removed by the tare). Moments are taken about the sensor point, the origin of
+r_wrist_ft (= the RARM_JOINT5 origin when the compliance is at rest), never about the TCP.
+`wrench_sensor()` is in the r_wrist_ft axes (= RARM_LINK5 axes); `wrench_world()` is the same
+wrench rotated into W, f_W = R f_S, m_W = R m_S (pivot.md 4.2), same point.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pybullet as p
+
+from robots import hiro
+from robots.ground_truth import AssemblyState, GroundTruthProbe
+from robots.parts import (
+    PART_LINK,
+    SENSOR_JOINT,
+    WRIST_JOINT,
+    CoverTrayParams,
+    HandMount,
+    SnapTemplate,
+    write_part_urdfs,
+)
+from robots.sensor import WrenchPipeline
+from robots.transforms import Pose
+
+_PIVOT_IIR = (0.018299, 0.054897, 0.92681)  # pivot.md 4.5, as coded (first-order)
+
+
+@dataclass
+class WorldConfig:
+    """Settings of a `SnapWorld` (defaults = snap-sim.md 0/9 recipe)."""
+
+    physics_hz: float = 1000.0
+    control_hz: float = 200.0
+    solver_iterations: int = 50
+    gui: bool = False
+    wrist_stiffness_N_per_m: float = 20000.0
+    wrist_damping_ratio: float = 0.3
+    contact_stiffness_N_per_m: float | None = 1e6   # soft contacts: no spurious seated moments
+    contact_damping_ratio: float = 0.3
+    constraint_max_force_N: float = 2000.0
+    ft_filter: str = "none"                        # "none" | "pivot" (pivot.md 4.5 IIR)
+    ft_noise_force_N: float = 0.0                  # uniform noise amplitude, +-N
+    ft_noise_moment_Nm: float = 0.0
+    tare_time_s: float = 0.05
+    joint_speed_scale: float = 1.0                 # x the URDF velocity limits
+    q_init: Sequence[float] = field(default_factory=lambda: hiro.Q_INIT.copy())
+    render_size: tuple[int, int] = (480, 360)
+
+    def validate(self) -> None:
+        for name in ("physics_hz", "control_hz", "wrist_stiffness_N_per_m",
+                     "constraint_max_force_N", "joint_speed_scale"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be a positive number, got {v!r}")
+        ratio = self.physics_hz / self.control_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"control_hz: physics_hz/control_hz must be a whole number >= 1, "
+                             f"got {self.physics_hz}/{self.control_hz}")
+        if self.ft_filter not in ("none", "pivot"):
+            raise ValueError(f"ft_filter: must be 'none' or 'pivot', got {self.ft_filter!r}")
+        if self.contact_stiffness_N_per_m is not None and self.contact_stiffness_N_per_m <= 0:
+            raise ValueError("contact_stiffness_N_per_m: must be > 0 or None (hard contacts)")
+        if self.ft_noise_force_N < 0 or self.ft_noise_moment_Nm < 0:
+            raise ValueError("ft_noise_force_N/ft_noise_moment_Nm: must be >= 0")
+        if len(self.q_init) != len(hiro.JOINT_NAMES):
+            raise ValueError(f"q_init: needs {len(hiro.JOINT_NAMES)} values (JOINT_NAMES order)")
+
+
+class SnapWorld:
+    """HIRO holding the male part over the female tray, stepped at the control rate.
+
+    >>> w = SnapWorld()                 # DIRECT, 1 kHz physics, 200 Hz control
+    >>> w.reset(seed=0)                 # rebuild, settle, tare; time_s = 0
+    >>> w.step(q_rarm_target_rad)       # one control period (5 ms)
+    >>> w.wrench_sensor(), w.wrench_world(), w.ground_truth().engaged
+
+    Parameters: `parts` a snap template (default `CoverTrayParams()`, the 4-snap cover),
+    `config` a `WorldConfig`, `robot` the robot name (only "hiro").
+    """
+
+    def __init__(self, parts: SnapTemplate | None = None, config: WorldConfig | None = None,
+                 robot: str = "hiro", mount: HandMount | None = None):
+        self.config = config or WorldConfig()
+        self.config.validate()
+        self.robot_urdf = hiro.robot_urdf_path(robot)
+        self.parts = parts if parts is not None else CoverTrayParams()
+        self.mount = mount or HandMount()
+        c = self.config
+        self.dt = 1.0 / c.physics_hz
+        self.n_sub = int(round(c.physics_hz / c.control_hz))
+        self.control_period_s = self.n_sub * self.dt
+        self._dir = Path(tempfile.mkdtemp(prefix="snapworld_"))
+        self.files = write_part_urdfs(self._dir, self.parts, self.mount, self.dt)
+        self.model = pin.buildModelFromUrdf(str(self.robot_urdf))
+        self.data = self.model.createData()
+        self._fid_l5 = self.model.getFrameId(hiro.R_WRIST_LINK)
+        self._qidx = np.array([self.model.joints[self.model.getJointId(n)].idx_q
+                               for n in hiro.JOINT_NAMES])
+        self.q_lower, self.q_upper, vel = hiro.joint_limits()
+        self.v_max = vel * c.joint_speed_scale
+        self.tray_pose_world = Pose(np.eye(3), hiro.FEMALE_FRAME_IN_WAIST)
+        """Pose of the tray frame F in W (R = I)."""
+        self.cid: int | None = None
+        self._seed = 0
+        self.reset(0)
+
+    # ------------------------------------------------------------------ build
+    def _connect(self) -> int:
+        if self.cid is not None:
+            p.resetSimulation(physicsClientId=self.cid)
+            return self.cid
+        mode = p.GUI if self.config.gui else p.DIRECT
+        return p.connect(mode)
+
+    def reset(self, seed: int = 0) -> None:
+        """Rebuild the scene at the initial posture, settle, tare the sensor; time_s = 0.
+        `seed` drives the sensor noise only (the physics is deterministic)."""
+        c = self.config
+        self._seed = int(seed)
+        self.cid = cid = self._connect()
+        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        p.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSolverIterations=c.solver_iterations,
+                                    deterministicOverlappingPairs=1, physicsClientId=cid)
+        if c.gui:
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
+        # table (static box), its top at TABLE_TOP_Z
+        fx, fy, _ = hiro.FEMALE_FRAME_IN_WAIST
+        half = [0.20, 0.35, 0.02]
+        tcs = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        tvs = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.72, 0.58, 0.42, 1],
+                                  physicsClientId=cid)
+        self.table = p.createMultiBody(0, tcs, tvs, [fx + 0.05, fy + 0.1, hiro.TABLE_TOP_Z - 0.02],
+                                       physicsClientId=cid)
+        self.tray = p.loadURDF(str(self.files.female_urdf), list(self.tray_pose_world.p),
+                               [0, 0, 0, 1], useFixedBase=True, physicsClientId=cid)
+        # robot (visual only) and kinematic state
+        self.q = np.asarray(c.q_init, dtype=float).copy()
+        self._check_q(self.q, "q_init")
+        self.robot = p.loadURDF(str(self.robot_urdf), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True,
+                                flags=p.URDF_USE_MATERIAL_COLORS_FROM_MTL, physicsClientId=cid)
+        self._robot_joints = self._joint_index(self.robot, hiro.JOINT_NAMES)
+        for j in range(-1, p.getNumJoints(self.robot, physicsClientId=cid)):
+            p.setCollisionFilterGroupMask(self.robot, j, 0, 0, physicsClientId=cid)
+        for j in range(p.getNumJoints(self.robot, physicsClientId=cid)):
+            p.setJointMotorControl2(self.robot, j, p.VELOCITY_CONTROL, force=0,
+                                    physicsClientId=cid)
+        p.changeDynamics(self.robot, -1, mass=0, physicsClientId=cid)
+        self._sync_robot_body()
+        # hand chain at RARM_LINK5
+        l5 = self._fk_l5(self.q)
+        self.hand = p.loadURDF(str(self.files.male_urdf), list(l5.p), list(l5.quat()),
+                               physicsClientId=cid)
+        names = self._joint_names(self.hand)
+        self.wrist_joint = names[WRIST_JOINT]
+        self.sensor_joint = names[SENSOR_JOINT]
+        self.part_link = self._link_index(self.hand, PART_LINK)
+        self.sites = self.parts.hook_sites()
+        self.hook_joints = [names[s.name + "_joint"] for s in self.sites]
+        nj = p.getNumJoints(self.hand, physicsClientId=cid)
+        mu = self.parts.friction
+        for j in range(-1, nj):
+            p.changeDynamics(self.hand, j, lateralFriction=mu, linearDamping=0.0,
+                             angularDamping=0.0, jointDamping=0.0, physicsClientId=cid)
+        p.changeDynamics(self.tray, -1, lateralFriction=mu, physicsClientId=cid)
+        if c.contact_stiffness_N_per_m is not None:
+            k = c.contact_stiffness_N_per_m
+            d = 2.0 * c.contact_damping_ratio * math.sqrt(k)
+            for j in range(-1, nj):
+                p.changeDynamics(self.hand, j, contactStiffness=k, contactDamping=d,
+                                 physicsClientId=cid)
+            p.changeDynamics(self.tray, -1, contactStiffness=k, contactDamping=d,
+                             physicsClientId=cid)
+        for j in range(nj):
+            p.setJointMotorControl2(self.hand, j, p.VELOCITY_CONTROL, force=0, physicsClientId=cid)
+        h = self.parts.hook
+        self.k_hook = h.spring_constant
+        c_hook = h.damping(self.dt)
+        ratio = c_hook * self.dt / h.effective_inertia(self.dt)[0]
+        if ratio > 0.5:
+            raise ValueError(f"damping_ratio: {h.damping_ratio} gives c dt / m = {ratio:.2f} "
+                             f"> 0.5 at dt = {self.dt} s; PyBullet's explicit joint damping "
+                             f"would make the hooks flutter")
+        if h.omega_dt(self.dt) > 3.0:
+            raise ValueError(f"mass_kg: hook omega*dt = {h.omega_dt(self.dt):.2f} > 3 at dt = "
+                             f"{self.dt} s (snap-sim.md 0); raise the hook mass")
+        for j in self.hook_joints:
+            p.changeDynamics(self.hand, j, jointDamping=c_hook, jointLowerLimit=0.0,
+                             jointUpperLimit=h.joint_limit, physicsClientId=cid)
+        p.enableJointForceTorqueSensor(self.hand, self.sensor_joint, 1, physicsClientId=cid)
+        # wrist spring at its static deflection
+        self.m_tool = sum(p.getDynamicsInfo(self.hand, j, physicsClientId=cid)[0]
+                          for j in range(nj))
+        x_axis = l5.R[:, 0]
+        q_w = -self.m_tool * 9.81 * x_axis[2] / c.wrist_stiffness_N_per_m
+        p.resetJointState(self.hand, self.wrist_joint, q_w, physicsClientId=cid)
+        self.c_wrist = 2 * c.wrist_damping_ratio * math.sqrt(c.wrist_stiffness_N_per_m
+                                                             * self.m_tool)
+        self.con = p.createConstraint(self.hand, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
+                                      list(l5.p), [0, 0, 0, 1], list(l5.quat()),
+                                      physicsClientId=cid)
+        p.changeConstraint(self.con, maxForce=c.constraint_max_force_N, physicsClientId=cid)
+        self._spring_joints = [self.wrist_joint] + self.hook_joints
+        self._raw_period = np.zeros((self.n_sub, 6))
+        self._n_hooks = len(self.hook_joints)
+        self._l5 = l5
+        self.probe = GroundTruthProbe(self.parts, self.sites, self.hand, self.part_link,
+                                      self.hook_joints, self.tray, self.tray_pose_world, cid)
+        self.sensor = WrenchPipeline(
+            iir=_PIVOT_IIR if c.ft_filter == "pivot" else None,
+            noise_force_N=c.ft_noise_force_N, noise_moment_Nm=c.ft_noise_moment_Nm,
+            seed=self._seed)
+        # settle and tare at the initial posture
+        self.time_s = 0.0
+        n_tare = max(1, int(round(c.tare_time_s / self.control_period_s)))
+        raw = []
+        for _ in range(n_tare):
+            raw.append(self._advance(self.q, self.q))
+        self.sensor.tare(np.mean(raw[n_tare // 2:], axis=0))
+        self.sensor.update(raw[-1], self._l5.R)
+        self.time_s = 0.0
+        self.steps = 0
+        self._gt: AssemblyState | None = None
+        self._recorder = None
+
+    # ------------------------------------------------------------------ helpers
+    def _joint_names(self, body: int) -> dict[str, int]:
+        return {p.getJointInfo(body, j, physicsClientId=self.cid)[1].decode(): j
+                for j in range(p.getNumJoints(body, physicsClientId=self.cid))}
+
+    def _joint_index(self, body: int, names: Sequence[str]) -> list[int]:
+        m = self._joint_names(body)
+        return [m[n] for n in names]
+
+    def _link_index(self, body: int, link: str) -> int:
+        for j in range(p.getNumJoints(body, physicsClientId=self.cid)):
+            if p.getJointInfo(body, j, physicsClientId=self.cid)[12].decode() == link:
+                return j
+        raise KeyError(link)
+
+    def _check_q(self, q: np.ndarray, name: str) -> None:
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"{name}: joint values must be finite, got {q}")
+
+    def _pin_q(self, q15: np.ndarray) -> np.ndarray:
+        qp = np.zeros(self.model.nq)
+        qp[self._qidx] = q15
+        return qp
+
+    def _fk_l5(self, q15: np.ndarray) -> Pose:
+        pin.forwardKinematics(self.model, self.data, self._pin_q(q15))
+        M = pin.updateFramePlacement(self.model, self.data, self._fid_l5)
+        return Pose(M.rotation.copy(), M.translation.copy())
+
+    def frame_pose_world(self, frame: str, q: Sequence[float] | None = None) -> Pose:
+        """Pose in W of any URDF frame of our HIRO (e.g. hiro.R_TOOL_FRAME, 'r_wrist_ft',
+        'r_male_part') at joint vector `q` (default: the current kinematic state)."""
+        qq = self.q if q is None else np.asarray(q, dtype=float)
+        fid = self.model.getFrameId(frame)
+        if fid >= self.model.nframes:
+            raise ValueError(f"frame: unknown frame {frame!r}")
+        pin.forwardKinematics(self.model, self.data, self._pin_q(qq))
+        M = pin.updateFramePlacement(self.model, self.data, fid)
+        return Pose(M.rotation.copy(), M.translation.copy())
+
+    def _sync_robot_body(self) -> None:
+        p.resetJointStatesMultiDof(self.robot, self._robot_joints, [[v] for v in self.q],
+                                   physicsClientId=self.cid)
+
+    # ------------------------------------------------------------------ stepping
+    def _servo_target(self, q_target: Sequence[float] | None,
+                      qd_target: Sequence[float] | None) -> np.ndarray:
+        T = self.control_period_s
+        q_cmd = self.q.copy()
+        if q_target is not None and qd_target is not None:
+            raise ValueError("q_target_rad/qd_target_rad_s: give one of them, not both")
+        if q_target is not None:
+            q_cmd = self._expand(q_target, "q_target_rad")
+        elif qd_target is not None:
+            q_cmd = self.q + T * self._expand(qd_target, "qd_target_rad_s", base=np.zeros(15))
+        step = np.clip(q_cmd - self.q, -self.v_max * T, self.v_max * T)
+        return np.clip(self.q + step, self.q_lower, self.q_upper)
+
+    def _expand(self, v: Sequence[float], name: str, base: np.ndarray | None = None) -> np.ndarray:
+        a = np.asarray(v, dtype=float).ravel()
+        self._check_q(a, name)
+        out = (self.q if base is None else base).copy()
+        if a.size == 6:
+            out[list(hiro.RARM_INDICES)] = a
+        elif a.size == 12:
+            out[list(hiro.RARM_INDICES) + list(hiro.LARM_INDICES)] = a
+        elif a.size == 15:
+            out[:] = a
+        else:
+            raise ValueError(f"{name}: needs 6 (right arm), 12 (right + left arm) or 15 "
+                             f"(JOINT_NAMES) values, got {a.size}")
+        return out
+
+    def _advance(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """n_sub physics steps with the arm moving linearly from q0 to q1; returns the mean raw
+        sensor wrench (pivot sign, sensor frame) over the period: the sensor's own averaging
+        over the control period (a 200 Hz sample of a 1 kHz stream without aliasing)."""
+        cid, hand = self.cid, self.hand
+        k_w, c_w = self.config.wrist_stiffness_N_per_m, self.c_wrist
+        k_h = self.k_hook
+        floor = 1e-5 * k_h * (1e-3 if self.parts.hook.joint == "slide" else 1e-2)
+        nh = self._n_hooks
+        rows = self._raw_period
+        hooks = self.hook_joints
+        zeros = [0.0] * nh
+        ones = [1.0] * nh
+        maxf = self.config.constraint_max_force_N
+        for i in range(1, self.n_sub + 1):
+            pose = self._fk_l5(q0 + (q1 - q0) * (i / self.n_sub))
+            p.changeConstraint(self.con, jointChildPivot=list(pose.p),
+                               jointChildFrameOrientation=list(pose.quat()), maxForce=maxf,
+                               physicsClientId=cid)
+            st = p.getJointStates(hand, self._spring_joints, physicsClientId=cid)
+            p.setJointMotorControl2(hand, self.wrist_joint, p.TORQUE_CONTROL,
+                                    force=-k_w * st[0][0] - c_w * st[0][1], physicsClientId=cid)
+            p.setJointMotorControlArray(hand, hooks, p.POSITION_CONTROL, targetPositions=zeros,
+                                        forces=[k_h * abs(s[0]) + floor for s in st[1:]],
+                                        positionGains=ones, velocityGains=zeros,
+                                        physicsClientId=cid)
+            p.stepSimulation(physicsClientId=cid)
+            rows[i - 1] = p.getJointState(hand, self.sensor_joint, physicsClientId=cid)[2]
+        self._l5 = pose
+        # PyBullet reports the reaction with the opposite sign of pivot.md 4.3 (calibrated in
+        # tests/robots/test_world.py::test_free_hanging_tool_reads_its_weight)
+        rows *= -1.0
+        return rows.mean(axis=0)
+
+    def step(self, q_target_rad: Sequence[float] | None = None, *,
+             qd_target_rad_s: Sequence[float] | None = None) -> None:
+        """Advance one control period (n_sub physics steps).
+
+        q_target_rad: joint position targets (rad): 6 values = right arm (RARM_JOINT0..5),
+            12 = right then left arm, 15 = all in JOINT_NAMES order; joints not given hold.
+        qd_target_rad_s: alternatively joint velocity commands (rad/s), same layouts.
+        The servo reaches the target within the period unless a velocity limit
+        (URDF limit x joint_speed_scale) or a joint range clips it. Nothing given = hold."""
+        q1 = self._servo_target(q_target_rad, qd_target_rad_s)
+        q0 = self.q
+        raw = self._advance(q0, q1)
+        self.q = q1
+        if not np.all(np.isfinite(raw)):
+            raise FloatingPointError(f"simulation diverged at t = {self.time_s:.3f} s")
+        self.sensor.update(raw, self._l5.R)
+        self.time_s += self.control_period_s
+        self.steps += 1
+        self._gt = None
+        if self._recorder is not None:
+            self._sync_robot_body()
+            self._recorder.maybe_capture(self)
+
+    # ------------------------------------------------------------------ readings
+    def joint_positions(self) -> np.ndarray:
+        """Current joint positions (rad), 15 values in hiro.JOINT_NAMES order."""
+        return self.q.copy()
+
+    def right_arm_positions(self) -> np.ndarray:
+        """RARM_JOINT0..5 (rad)."""
+        return self.q[list(hiro.RARM_INDICES)].copy()
+
+    def wrench_sensor(self) -> np.ndarray:
+        """(Fx, Fy, Fz, Mx, My, Mz) in N / N m, r_wrist_ft axes, moments about the sensor point;
+        tared, optionally filtered and noisy; pivot.md 4.3 sign (reaction on the robot)."""
+        return self.sensor.wrench_sensor.copy()
+
+    def wrench_world(self) -> np.ndarray:
+        """The same wrench in W axes (f_W = R f_S, m_W = R m_S), about the sensor point."""
+        return self.sensor.wrench_world.copy()
+
+    def wrench_sensor_physics_rate(self) -> np.ndarray:
+        """The last control period's wrench at every physics step, (n_sub, 6), sensor frame,
+        tared, unfiltered and noise-free (for signature analysis at 1 kHz)."""
+        return self._raw_period - self.sensor.offset
+
+    def sensor_pose_world(self) -> Pose:
+        """Pose of the sensor frame r_wrist_ft in W (from the kinematic arm)."""
+        return Pose(self._l5.R.copy(), self._l5.p.copy())
+
+    def tcp_pose_world(self) -> Pose:
+        """Pose of the TCP (r_tool) in W."""
+        return self.frame_pose_world(hiro.R_TOOL_FRAME)
+
+    def ground_truth(self) -> AssemblyState:
+        """The assembly state now (hooks, seat gap, tilt, penetration, `engaged`)."""
+        if self._gt is None:
+            self._gt = self.probe.measure()
+        return self._gt
+
+    def part_pose_world(self) -> Pose:
+        """Simulated pose of the male part frame M in W (includes the wrist deflection)."""
+        st = p.getLinkState(self.hand, self.part_link, computeForwardKinematics=1,
+                            physicsClientId=self.cid)
+        return Pose.from_pos_quat(st[4], st[5])
+
+    def wrist_deflection_m(self) -> float:
+        """Compression of the wrist compliance along RARM_LINK5 +x (m)."""
+        return p.getJointState(self.hand, self.wrist_joint, physicsClientId=self.cid)[0]
+
+    # ------------------------------------------------------------------ pictures
+    def snapshot(self, path: str | Path, size: tuple[int, int] | None = None,
+                 view: str = "side") -> Path:
+        """Write a PNG of the scene (software TinyRenderer; no display needed)."""
+        from robots.pictures import render, write_png
+        self._sync_robot_body()
+        return write_png(path, render(self, size or self.config.render_size, view))
+
+    def start_recording(self, path: str | Path, fps: float = 20.0,
+                        size: tuple[int, int] | None = None, view: str = "side") -> None:
+        """Record an animated GIF (or .mp4 if the name says so) while stepping; finish with
+        `stop_recording()`."""
+        from robots.pictures import Recorder
+        self._recorder = Recorder(Path(path), fps, size or self.config.render_size, view)
+        self._sync_robot_body()
+        self._recorder.capture(self)
+
+    def stop_recording(self) -> Path | None:
+        rec, self._recorder = self._recorder, None
+        return rec.close() if rec is not None else None
+
+    def close(self) -> None:
+        if self.cid is not None:
+            try:
+                p.disconnect(physicsClientId=self.cid)
+            except p.error:
+                pass
+            self.cid = None
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self) -> SnapWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
