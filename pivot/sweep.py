@@ -621,6 +621,13 @@ def _terminate_workers(pool: ProcessPoolExecutor) -> None:
         process.terminate()
 
 
+def _project_packages() -> list[str]:
+    import importlib
+
+    return [str(Path(importlib.import_module(name).__file__).parent)
+            for name in ("controlbasis", "robots", "pivot", "rcbht")]
+
+
 def ray_missing_message() -> str:
     return ("the ray backend needs Ray: pip install 'snapsense[cluster]' "
             "(or pip install 'ray>=2.9')")
@@ -643,6 +650,9 @@ def run_ray(runner: TrialRunner, specs: Sequence[TrialSpec], workers: int | None
         kwargs: dict = {"include_dashboard": False, "log_to_driver": False}
         if address:
             kwargs["address"] = address
+            # Ship this checkout's four packages with the job, so every node runs the same
+            # code as the driver (the nodes still need the dependencies installed).
+            kwargs["runtime_env"] = {"py_modules": _project_packages()}
         else:
             kwargs["num_cpus"] = workers
         try:
