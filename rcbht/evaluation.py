@@ -128,7 +128,7 @@ def metrics(y_true: Sequence[bool], y_pred: Sequence[bool]) -> dict[str, Any]:
 # Per-trial inputs and baselines
 
 @dataclass
-class TestTrial:
+class EvalTrial:
     trial_id: str
     path: Path
     label: TrialLabel | None
@@ -171,14 +171,14 @@ def _state_count(trial_dir: Path) -> int:
 
 
 def load_trial(trial_dir: Path, label: TrialLabel | None, taxonomy_profiles: Sequence[str],
-               llb_source: str) -> TestTrial:
+               llb_source: str) -> EvalTrial:
     """Read one trial, run the taxonomy once per needed profile, compute the baselines."""
     from rcbht.hlb import high_level_behaviours
     from rcbht.prcbht import to_llb_trial
     from rcbht.profiles import get_profile
     from rcbht.trial import read_trial, state_vector
 
-    t = TestTrial(trial_dir.name, trial_dir, label, _state_count(trial_dir), None)
+    t = EvalTrial(trial_dir.name, trial_dir, label, _state_count(trial_dir), None)
     try:
         trial = None if llb_source == "octave" else read_trial(trial_dir)
         for prof in taxonomy_profiles:
@@ -211,13 +211,13 @@ def load_trial(trial_dir: Path, label: TrialLabel | None, taxonomy_profiles: Seq
 # ---------------------------------------------------------------------------------------------
 # Protocol
 
-def pick_training(trials: Sequence[TestTrial], n_successes: int | None, n_failures: int,
-                  source: str | None = None) -> list[TestTrial]:
-    """The deterministic training subset (see module docstring); ``source`` keeps only
-    trials of that manifest source (e.g. ``SIM_HIRO_ONE_SA_SUCCESS``)."""
-    labelled = [t for t in trials if t.label is not None and t.error is None
-                and (source is None or t.label.source == source)]
-    succ = sorted((t for t in labelled if t.label.success), key=lambda t: t.trial_id)
+def pick_training(trials: Sequence[EvalTrial], n_successes: int | None, n_failures: int,
+                  source: str | None = None) -> list[EvalTrial]:
+    """The deterministic training subset (see module docstring); ``source`` takes the
+    successes only from that manifest source (e.g. ``SIM_HIRO_ONE_SA_SUCCESS``)."""
+    labelled = [t for t in trials if t.label is not None and t.error is None]
+    succ = sorted((t for t in labelled if t.label.success
+                   and (source is None or t.label.source == source)), key=lambda t: t.trial_id)
     if n_successes is not None:
         succ = [t for t in succ if t.n_state_times == 4][:n_successes]
     fail = sorted((t for t in labelled if not t.label.success),
@@ -229,7 +229,7 @@ def pick_training(trials: Sequence[TestTrial], n_successes: int | None, n_failur
 @dataclass
 class EvaluationReport:
     train: list[str]
-    test: list[TestTrial]
+    test: list[EvalTrial]
     methods: dict[str, dict[str, Any]]
     """method -> {"verdicts": {trial: bool}, "overall": metrics, "per_source": {...},
     "misleading": metrics, "failed_state_agreement": ...}"""
@@ -243,7 +243,7 @@ class EvaluationReport:
                 "methods": {m: {k: v for k, v in d.items()} for m, d in self.methods.items()}}
 
 
-def _summarise(test: Sequence[TestTrial], verdicts: Mapping[str, bool | None],
+def _summarise(test: Sequence[EvalTrial], verdicts: Mapping[str, bool | None],
                failed: Mapping[str, str | None] | None = None) -> dict[str, Any]:
     have = [t for t in test if verdicts.get(t.trial_id) is not None and t.label is not None]
     out: dict[str, Any] = {"available": len(have)}
@@ -276,9 +276,9 @@ def evaluate(train_dirs: Sequence[Path], test_dirs: Sequence[Path], labels: Mapp
     from rcbht.prcbht_settings import get_settings
 
     tax_profiles = sorted({get_settings(p).taxonomy_profile for p in profiles} | {"rcbht-2016"})
-    cache: dict[Path, TestTrial] = {}
+    cache: dict[Path, EvalTrial] = {}
 
-    def load(d: Path) -> TestTrial:
+    def load(d: Path) -> EvalTrial:
         key = d.resolve()
         if key not in cache:
             cache[key] = load_trial(d, labels.get(d.name), tax_profiles, llb_source)

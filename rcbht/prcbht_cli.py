@@ -101,7 +101,7 @@ def _add_source_option(p: argparse.ArgumentParser) -> None:
 # rcbht train
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from rcbht.evaluation import TestTrial, pick_training
+    from rcbht.evaluation import EvalTrial, pick_training
     from rcbht.prcbht import PRCBHT
     from rcbht.svl import PAPER_THRESHOLDS, SVLError
     from rcbht.training import TrainingError
@@ -118,7 +118,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise _error(f"--profile/settings: {exc}") from None
     from rcbht.evaluation import _state_count
 
-    cands = [TestTrial(d.name, d, labels.get(d.name), _state_count(d), None) for d in dirs]
+    cands = [EvalTrial(d.name, d, labels.get(d.name), _state_count(d), None) for d in dirs]
     chosen = pick_training(cands, args.successes, args.failures, args.source)
     if not chosen:
         raise _error("no usable training trial (labelled successes with four state times)")
@@ -164,7 +164,7 @@ def add_train(sub: argparse._SubParsersAction) -> None:
                    "(by trial id); default: every success")
     p.add_argument("--failures", type=int, default=0,
                    help="also take N labelled failures (by hash of the trial id; cv only)")
-    p.add_argument("--source", help="only labelled trials of this manifest source "
+    p.add_argument("--source", help="take the successes only from this manifest source "
                    "(e.g. SIM_HIRO_ONE_SA_SUCCESS)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--model-type", choices=("prcbht", "verifier"), default="prcbht",
@@ -318,8 +318,8 @@ def add_evaluate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-failures", type=int, default=0,
                    help="failures in the training subset (used by the cv profile only; "
                    "excluded from the test set for every method)")
-    p.add_argument("--train-source", help="take training trials only from this manifest source "
-                   "(e.g. SIM_HIRO_ONE_SA_SUCCESS)")
+    p.add_argument("--train-source", help="take the training successes only from this "
+                   "manifest source (e.g. SIM_HIRO_ONE_SA_SUCCESS)")
     p.add_argument("--out", help="folder for report.md, report.json and confusion.png")
     _add_source_option(p)
     from rcbht.verifier_cli import add_protocol_options
