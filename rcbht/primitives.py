@@ -162,6 +162,13 @@ def polyfit_octave(t: np.ndarray, y: np.ndarray, v: np.ndarray | None = None
     """(slope, intercept) of the least-squares line as GNU Octave's ``polyfit(t, y, 1)``:
     column-pivoted Householder QR of [t 1], b = Qᵀy, fused back substitution.
     ``v`` may pass the rows of :func:`vandermonde` for ``t`` (saves building it)."""
+    if t.shape[0] == 1:
+        # One sample (a final window after the first-window special case in a trial of 6-10
+        # samples): the minimum-norm solution, as Octave's "\" gives for an underdetermined
+        # system. Not covered by the oracle's data.
+        tt, yy = float(t[0]), float(y[0])
+        d = tt * tt + 1.0
+        return tt * yy / d, yy / d
     qr, jpvt, tau, _, _ = _dgeqp3(vandermonde(t) if v is None else v)
     q, _, _ = _dorgqr(qr, tau)
     b = q.T @ y
