@@ -137,28 +137,33 @@ def run_paper(transition: np.ndarray, prior: np.ndarray, mean: np.ndarray, var: 
     Returns beliefs (K, A, 6) and valid (K, A).
     """
     k_steps, n_axes = z.shape
+    n = prior.shape[-1]
     ll = gaussian_log_density(z, mean[None], var[None], var_floor)
     ll = np.where(observed[..., None], ll, 0.0)
     # Shift once for all samples (same result as update_log, outside the sequential loop).
-    lik = np.exp(ll - ll.max(axis=-1, keepdims=True))
-    out = np.empty((k_steps, n_axes, prior.shape[-1]))
+    lik = np.exp(ll - ll.max(axis=-1, keepdims=True)).reshape(k_steps, n_axes * n)
+    # All axes in one block-diagonal matrix: one mat-vec per step instead of one per axis.
+    block = np.zeros((n_axes * n, n_axes * n))
+    for a in range(n_axes):
+        block[a * n:(a + 1) * n, a * n:(a + 1) * n] = transition[a]
+    out = np.empty((k_steps, n_axes, n))
     valid = np.ones((k_steps, n_axes), dtype=bool)
-    bel = normalize(prior)[0]
-    tt = np.swapaxes(transition, -1, -2)
+    bel = normalize(prior)[0].reshape(-1)
     for k in range(k_steps):
-        # predict() and update() inlined for speed (same arithmetic).
-        pred = np.einsum("aj,aji->ai", bel, tt)
-        pred /= pred.sum(axis=-1, keepdims=True)
-        post = lik[k] * pred
-        total = post.sum(axis=-1, keepdims=True)
-        ok = total[:, 0] > 0.0
-        if ok.all():
-            bel = post / total
+        # predict() and update() inlined for speed; normalising the prediction first is not
+        # needed (the correction normalises), except for the fallback below.
+        post = (block @ bel) * lik[k]
+        post2 = post.reshape(n_axes, n)
+        total = post2.sum(axis=1, keepdims=True)
+        if total.min() > 0.0:
+            cur = post2 / total
         else:
-            bel = np.where(ok[:, None], post / np.where(total > 0, total, 1.0), pred)
+            ok = total[:, 0] > 0.0
+            pred = normalize((block @ bel).reshape(n_axes, n))[0]
+            cur = np.where(ok[:, None], post2 / np.where(total > 0, total, 1.0), pred)
             valid[k] = ok
         if belief_floor > 0.0:
-            bel = np.maximum(bel, belief_floor)
-            bel /= bel.sum(axis=-1, keepdims=True)
-        out[k] = bel
+            np.maximum(cur, belief_floor, out=cur)
+        out[k] = cur
+        bel = cur.reshape(-1)
     return out, valid
