@@ -637,8 +637,9 @@ def run_ray(runner: TrialRunner, specs: Sequence[TrialSpec], workers: int | None
             address: str | None, on_result: OnResult, interrupt: _Interrupt) -> None:
     """Run trials as Ray tasks (one CPU each) on a local Ray or the cluster at ``address``.
 
-    Connects to an already initialised Ray if there is one; otherwise starts a local Ray with
-    ``workers`` CPUs, or connects to ``address`` ("auto", "HOST:6379" or "ray://HOST:10001").
+    Uses an already initialised Ray if there is one; otherwise starts a fresh local Ray with
+    ``workers`` CPUs, or joins ``address`` ("auto" for the cluster this machine belongs to,
+    "HOST:6379", or "ray://HOST:10001" through Ray Client).
     Every node must have snapsense installed (``pip install 'snapsense[cluster]'``).
     """
     try:
@@ -653,8 +654,8 @@ def run_ray(runner: TrialRunner, specs: Sequence[TrialSpec], workers: int | None
             # Ship this checkout's four packages with the job, so every node runs the same
             # code as the driver (the nodes still need the dependencies installed).
             kwargs["runtime_env"] = {"py_modules": _project_packages()}
-        else:
-            kwargs["num_cpus"] = workers
+        else:  # a fresh local Ray of `workers` CPUs; join a running one with --ray-address auto
+            kwargs.update(address="local", num_cpus=workers)
         try:
             ray.init(**kwargs)
         except (ConnectionError, RuntimeError, ValueError) as exc:

@@ -268,7 +268,7 @@ def test_interrupted_sweep_loses_nothing_finished_and_resumes(tmp_path, sig):
 @pytest.mark.ray
 def test_ray_backend_gives_the_local_manifest(tmp_path):
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         summary = run_sweep(PLAN, tmp_path / "ray", runner=FakeTrial(crash_ids=(4,)),
                             backend="ray", progress=False)
@@ -278,6 +278,12 @@ def test_ray_backend_gives_the_local_manifest(tmp_path):
     assert summary.n_finished == 7 and summary.n_crashed == 1
     assert manifest_rows(tmp_path / "ray") == manifest_rows(tmp_path / "local")
     assert trial_bytes(tmp_path / "ray") == trial_bytes(tmp_path / "local")
+    # resume on Ray, which run_sweep now starts (2 CPUs) and stops itself: the crash is retried
+    resumed = run_sweep(PLAN, tmp_path / "ray", runner=FakeTrial(), backend="ray", workers=2,
+                        progress=False)
+    assert resumed.n_ran == 1 and resumed.n_crashed == 0 and not ray.is_initialized()
+    run_sweep(PLAN, tmp_path / "clean", runner=FakeTrial(), progress=False)
+    assert manifest_rows(tmp_path / "ray") == manifest_rows(tmp_path / "clean")
 
 
 def _sweep_cli(argv: list[str]) -> int:
