@@ -16,6 +16,7 @@ from typing import Literal
 import numpy as np
 
 from controlbasis.controller import ControlCommand, Controller
+from controlbasis.linalg import all_finite, row_basis
 
 __all__ = ["Compound", "subject_to", "nullspace_projector"]
 
@@ -24,14 +25,8 @@ Mode = Literal["gradient", "task"]
 
 def nullspace_projector(rows: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
     """I - A^+ A for A = `rows` (k, n); singular directions below rtol * s_max are kept."""
-    n = rows.shape[1]
-    if rows.shape[0] == 0:
-        return np.eye(n)
-    _, s, vt = np.linalg.svd(rows, full_matrices=False)
-    if s.size == 0 or s[0] == 0.0:
-        return np.eye(n)
-    v = vt[s > rtol * s[0]]
-    return np.eye(n) - v.T @ v
+    v = row_basis(rows, rtol)
+    return np.eye(rows.shape[1]) - v.T @ v
 
 
 class Compound:
@@ -66,37 +61,35 @@ class Compound:
     def evaluate(self, dt: float = 0.005) -> ControlCommand:
         dom = self.dominant.evaluate(dt)
         sub = self.subordinate.evaluate(dt)
-        if self.mode == "task":
-            N = nullspace_projector(dom.task_rows)
-        else:
-            U = dom.update_rows
-            N = np.eye(self.effector.size) - U.T @ U
-        projected = N @ sub.dq
+        # N = I - B^T B with B orthonormal rows: applied without forming N
+        B = dom.task_basis if self.mode == "task" else dom.update_rows
+        projected = sub.dq - B.T @ (B @ sub.dq) if B.shape[0] else sub.dq
         dq = dom.dq + projected
-        if not np.all(np.isfinite(dq)):  # defensive: members never emit NaN
-            dq = dom.dq.copy()
-            projected = np.zeros_like(dq)
-        norm = float(np.linalg.norm(projected))
-        update_rows = dom.update_rows
-        if norm > 1e-12 * max(1.0, float(np.linalg.norm(dom.dq))):
-            # re-orthogonalise against the dominant basis (Gram-Schmidt, second pass)
-            r = projected - update_rows.T @ (update_rows @ projected)
-            rn = float(np.linalg.norm(r))
-            if rn > 1e-300:
-                update_rows = np.vstack([update_rows, r / rn])
+        if not all_finite(dq):  # defensive: members never emit NaN
+            dq, projected = dom.dq.copy(), np.zeros_like(dom.dq)
         levels = dom.levels + [(A, A @ dq) for A, _ in sub.levels]
         states = {**dom.states, **sub.states}
         return ControlCommand(
             dq=dq,
-            state="".join(s.value for s in states.values()),
+            state="".join(states.values()),
             states=states,
-            task_rows=np.vstack([dom.task_rows, sub.task_rows]),
-            update_rows=update_rows,
+            task_rows=lambda: np.vstack([dom.task_rows, sub.task_rows]),
+            update_rows=lambda: _extend_basis(dom.update_rows, projected, dom.dq),
             levels=levels,
         )
 
     def __repr__(self) -> str:
         return f"Compound({self.name}, mode={self.mode!r})"
+
+
+def _extend_basis(U: np.ndarray, projected: np.ndarray, dq_dom: np.ndarray) -> np.ndarray:
+    """U with the normalised projected subordinate update appended (if not negligible)."""
+    norm = float(np.sqrt(projected @ projected))
+    if norm <= 1e-12 * max(1.0, float(np.sqrt(dq_dom @ dq_dom))):
+        return U
+    r = projected - U.T @ (U @ projected) if U.shape[0] else projected  # Gram-Schmidt pass 2
+    rn = float(np.sqrt(r @ r))
+    return np.vstack([U, r / rn]) if rn > 1e-300 else U
 
 
 def subject_to(

@@ -9,8 +9,8 @@ and a zero command.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+import math
+from collections.abc import Callable, Sequence
 from enum import StrEnum
 from typing import Literal
 
@@ -19,6 +19,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from controlbasis.effector import Effector
+from controlbasis.linalg import all_finite, row_basis, svd_thin
 from controlbasis.potentials import Potential
 from controlbasis.sensors import WORLD
 from controlbasis.validation import as_vector
@@ -35,7 +36,6 @@ class State(StrEnum):
     CONVERGED = "1"  #: phi <= tol_value and |d phi / dt| <= tol_rate
 
 
-@dataclass
 class ControlCommand:
     """One controller's (or compound's) output for one cycle.
 
@@ -49,17 +49,55 @@ class ControlCommand:
         `gradient` projection (rank-1 per member, as in the original code).
     levels: [(A, b)] priority levels for the QP, most important first: keep A dq = b.
     value / error / gradient: of the potential (primitive controllers only; None if undefined).
+    task_rows, update_rows and task_basis may be given as zero-argument callables: they are
+    then computed on first access only (compounds need them only when nested).
     """
 
-    dq: np.ndarray
-    state: str
-    states: dict[str, State]
-    task_rows: np.ndarray
-    update_rows: np.ndarray
-    levels: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
-    value: float | None = None
-    error: np.ndarray | None = None
-    gradient: np.ndarray | None = None
+    __slots__ = ("dq", "state", "states", "levels", "value", "error", "gradient",
+                 "_task_rows", "_update_rows", "_task_basis")
+
+    def __init__(
+        self,
+        dq: np.ndarray,
+        state: str,
+        states: dict[str, State],
+        task_rows: np.ndarray | Callable[[], np.ndarray],
+        update_rows: np.ndarray | Callable[[], np.ndarray],
+        levels: list[tuple[np.ndarray, np.ndarray]] | None = None,
+        value: float | None = None,
+        error: np.ndarray | None = None,
+        gradient: np.ndarray | None = None,
+        task_basis: np.ndarray | Callable[[], np.ndarray] | None = None,
+    ):
+        self.dq, self.state, self.states = dq, state, states
+        self.levels = [] if levels is None else levels
+        self.value, self.error, self.gradient = value, error, gradient
+        self._task_rows, self._update_rows = task_rows, update_rows
+        self._task_basis = task_basis
+
+    @property
+    def task_rows(self) -> np.ndarray:
+        if callable(self._task_rows):
+            self._task_rows = self._task_rows()
+        return self._task_rows
+
+    @property
+    def update_rows(self) -> np.ndarray:
+        if callable(self._update_rows):
+            self._update_rows = self._update_rows()
+        return self._update_rows
+
+    @property
+    def task_basis(self) -> np.ndarray:
+        """Orthonormal rows spanning the row space of `task_rows` (computed once, by SVD)."""
+        if self._task_basis is None:
+            self._task_basis = row_basis(self.task_rows)
+        elif callable(self._task_basis):
+            self._task_basis = self._task_basis()
+        return self._task_basis
+
+    def __repr__(self) -> str:
+        return f"ControlCommand(state={self.state!r}, dq={np.array2string(self.dq, precision=4)})"
 
 
 class Controller:
@@ -117,8 +155,14 @@ class Controller:
         self.gain = as_vector(gain, potential.dimension, "gain")
         self.mask = effector.mask(joints)
         self.reference_frame = reference_frame
-        if reference_frame != WORLD:
-            self._ref_frame_id = self.model.frame_id(reference_frame)
+        self._ref_frame_id = (
+            None if reference_frame == WORLD else self.model.frame_id(reference_frame)
+        )
+        self._masked = not self.mask.all()
+        nv = self.model.nv
+        all_cols = np.array_equal(effector.v_indices, np.arange(nv))
+        self._columns = None if all_cols else effector.v_indices
+        self._damping2 = self.damping**2
         self.tol_value, self.tol_rate = float(tol_value), float(tol_rate)
         frame = getattr(sensor, "frame", effector.name)
         self.name = name or f"{type(potential).__name__.removesuffix('Potential').lower()}@{frame}"
@@ -147,37 +191,44 @@ class Controller:
     # ---------------------------------------------------------------- evaluation
     def evaluate(self, dt: float = 0.005) -> ControlCommand:
         """The command at the model's current kinematics; `dt` (s) only serves d phi / dt."""
-        n = self.effector.size
         if not self.active:
             return self._idle(State.NO_REFERENCE)
-        measurement = self.potential.measure(self.sensor)
-        if not self.potential.is_finite(measurement):
+        potential = self.potential
+        measurement = potential.measure(self.sensor)
+        if not potential.is_finite(self.sensor, measurement):
             self._previous_value = None
             return self._idle(State.UNDEFINED)
-        T_WA = None if self.reference_frame == WORLD else self.model.data.oMf[self._ref_frame_id]
-        reference = self.potential.reference_in_world(self._reference, T_WA)
-        pv = self.potential.evaluate(measurement, reference)
-        J = self.potential.jacobian(self.sensor, measurement, reference)[:, self.effector.v_indices]
-        if not self.mask.all():
+        if self._ref_frame_id is None:
+            reference = self._reference
+        else:
+            T_WA = self.model.data.oMf[self._ref_frame_id]
+            reference = potential.reference_in_world(self._reference, T_WA)
+        pv = potential.evaluate(measurement, reference)
+        J = potential.jacobian(self.sensor, measurement, reference)
+        if self._columns is not None:
+            J = J[:, self._columns]
+        if self._masked:
             J = J * self.mask
-        if not (np.isfinite(pv.value) and np.all(np.isfinite(J))):
+        if not (math.isfinite(pv.value) and all_finite(J)):
             self._previous_value = None
             return self._idle(State.UNDEFINED)
         step = self.gain * pv.gradient
+        basis = None
         if self.mapping == "transpose":
             dq = -(J.T @ step)
         else:
-            JJt = J @ J.T
-            JJt[np.diag_indices_from(JJt)] += self.damping**2
-            dq = -(J.T @ np.linalg.solve(JJt, step))
-        if not np.all(np.isfinite(dq)):
-            dq = np.zeros(n)
+            # one SVD gives the damped pseudo-inverse and the task row space (for projections)
+            u, s, vt = svd_thin(J)
+            dq = -(vt.T @ ((s / (s * s + self._damping2)) * (u.T @ step)))
+            basis = vt[s > 1e-10 * s[0]] if s.size and s[0] > 0 else vt[:0]
+        if not all_finite(dq):
+            dq = np.zeros(self.effector.size)
         state = self._state(pv.value, dt)
-        norm = float(np.linalg.norm(dq))
-        update_rows = (dq / norm)[None, :] if norm > 1e-300 else np.zeros((0, n))
+        norm = math.sqrt(float(dq @ dq))
+        update_rows = (dq / norm)[None, :] if norm > 1e-300 else np.zeros((0, dq.size))
         return ControlCommand(
             dq=dq,
-            state=state.value,
+            state=state,
             states={self.name: state},
             task_rows=J,
             update_rows=update_rows,
@@ -185,6 +236,7 @@ class Controller:
             value=pv.value,
             error=pv.error,
             gradient=pv.gradient,
+            task_basis=basis,
         )
 
     def _state(self, value: float, dt: float) -> State:
@@ -198,7 +250,7 @@ class Controller:
         n = self.effector.size
         return ControlCommand(
             dq=np.zeros(n),
-            state=state.value,
+            state=state,
             states={self.name: state},
             task_rows=np.zeros((0, n)),
             update_rows=np.zeros((0, n)),

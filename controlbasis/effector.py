@@ -46,6 +46,7 @@ class Effector:
         q_idx = [model.joint_q_index(n) for n in names]
         self._q_has_position = np.array([i is not None for i in q_idx])
         self.q_indices = np.array([-1 if i is None else i for i in q_idx], dtype=int)
+        self._all_positions = bool(self._q_has_position.all())
         self.size = len(names)
 
         lo = np.full(self.size, -np.inf)
@@ -91,6 +92,8 @@ class Effector:
     def positions(self, q: ArrayLike | None = None) -> np.ndarray:
         """This effector's joint positions in `q` (default: the model's last update)."""
         q = self.model.q if q is None else np.asarray(q, dtype=float)
+        if self._all_positions:
+            return q[self.q_indices]
         out = np.zeros(self.size)
         m = self._q_has_position
         out[m] = q[self.q_indices[m]]

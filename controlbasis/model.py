@@ -7,6 +7,7 @@ control cycle; every sensor and controller then reads the kinematics of that con
 from __future__ import annotations
 
 import importlib.metadata
+import math
 from collections.abc import Mapping, Sequence
 from enum import StrEnum
 from functools import cache
@@ -240,6 +241,8 @@ class RobotModel:
             q = as_vector(q, self.model.nq, "q")
         self.q = q.copy()
         self.update_count += 1
+        #: False when q holds NaN/inf: kinematic sensors then read as undefined (state '-')
+        self.q_finite = math.isfinite(float(q.sum()))
         pin.computeJointJacobians(self.model, self.data, self.q)
         pin.updateFramePlacements(self.model, self.data)
 

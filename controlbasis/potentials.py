@@ -20,6 +20,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from controlbasis.effector import Effector
+from controlbasis.linalg import all_finite
 from controlbasis.sensors import FrameSensor, JointPositionSensor, WrenchSensor
 from controlbasis.validation import as_finite_vector, as_rotation, as_vector
 
@@ -92,9 +93,9 @@ class Potential(ABC):
         g = self.stiffness * e
         return PotentialValue(value=0.5 * float(e @ g), error=e, gradient=g)
 
-    def is_finite(self, measurement: object) -> bool:
-        m = measurement.homogeneous if isinstance(measurement, pin.SE3) else measurement
-        return bool(np.all(np.isfinite(m)))
+    def is_finite(self, sensor: object, measurement: object) -> bool:
+        """Whether the measurement is defined; kinematic values are iff q was finite."""
+        return sensor.model.q_finite
 
 
 # ------------------------------------------------------------------------ Cartesian
@@ -168,7 +169,7 @@ class PosePotential(Potential):
         return reference if T_WA is None else T_WA * reference
 
     def measure(self, sensor: FrameSensor):
-        return pin.SE3(sensor.model.data.oMf[sensor.frame_index])
+        return sensor.model.data.oMf[sensor.frame_index]  # read-only view, valid this cycle
 
     def error(self, measurement, reference):
         e = np.empty(6)
@@ -177,7 +178,7 @@ class PosePotential(Potential):
         return e
 
     def jacobian(self, sensor: FrameSensor, measurement, reference):
-        J = sensor.jacobian().copy()
+        J = sensor.jacobian()  # a fresh array from Pinocchio: safe to modify
         R = measurement.rotation
         J[3:] = pin.Jlog3(reference.rotation.T @ R) @ (R.T @ J[3:])
         return J
@@ -198,6 +199,9 @@ class _WrenchPart(Potential):
 
     def measure(self, sensor: WrenchSensor):
         return sensor.wrench_world()[self._rows]
+
+    def is_finite(self, sensor, measurement) -> bool:
+        return sensor.model.q_finite and all_finite(measurement)
 
     def error(self, measurement, reference):
         return measurement - reference

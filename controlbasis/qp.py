@@ -118,8 +118,9 @@ class QPResolver:
         self._csc_rows = rows.T[keep.T]
         self._csc_cols = cols.T[keep.T]
         self._osqp = None
-        self._x_prev = np.zeros(n)
-        self._y_prev = np.zeros(n)
+        self._eye = np.eye(n)
+        self._daqp_sense = np.zeros(n, dtype=np.int32)
+        self._daqp_A = np.zeros((0, n))
 
     # ---------------------------------------------------------------- public
     def step(self, controller: Controller | Compound, q: np.ndarray) -> StepResult:
@@ -157,14 +158,14 @@ class QPResolver:
         """Resolve an already evaluated `command` at configuration `q`."""
         n = self._n
         dq_cmd = command.dq
-        if dq_cmd.shape != (n,) or not np.all(np.isfinite(dq_cmd)):
+        if dq_cmd.shape != (n,) or not np.isfinite(dq_cmd).all():
             reason = "command is not a finite vector"
             return self._fail(q, command, StepStatus.INVALID_COMMAND, reason)
         lo, hi, note = self.bounds(q)
-        if self.skip_feasible and np.all(dq_cmd >= lo) and np.all(dq_cmd <= hi):
+        if self.skip_feasible and (dq_cmd >= lo).all() and (dq_cmd <= hi).all():
             return self._ok(q, command, dq_cmd.copy(), note, solved=False)
         P, c = self._objective(command)
-        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(c))):
+        if not (np.isfinite(P).all() and np.isfinite(c).all()):
             return self._fail(q, command, StepStatus.INVALID_COMMAND, "non-finite QP objective")
         try:
             x, status = self._solve_qp(P, c, lo, hi)
@@ -176,36 +177,42 @@ class QPResolver:
         strict = _lexicographic_on_active_set(command.levels, dq_cmd, lo, hi, x)
         if strict is not None:
             x = strict
-        dq = np.clip(x, lo, hi)  # solver tolerance must never cross a limit
+        dq = np.minimum(np.maximum(x, lo), hi)  # solver tolerance must never cross a limit
         return self._ok(q, command, dq, note, solved=True)
 
     # ---------------------------------------------------------------- internals
     def _objective(self, command: ControlCommand) -> tuple[np.ndarray, np.ndarray]:
-        n = self._n
-        w_reg = self.regularization
-        P = np.eye(n) * w_reg
-        c = -w_reg * command.dq
         w = 1.0
+        P = None
+        c = None
         for A, b in command.levels:
             if A.shape[0]:
-                P += w * (A.T @ A)
-                c -= w * (A.T @ b)
+                if P is None:
+                    P, c = (w * A.T) @ A, (-w * A.T) @ b
+                else:
+                    P += (w * A.T) @ A
+                    c -= (w * A.T) @ b
             w *= self.level_ratio
-        # the full command is the last, weakest level: it fixes what the levels leave free
-        P += w * np.eye(n)
-        c -= w * command.dq
+        # the full command is the last, weakest level (it fixes what the levels leave free),
+        # plus the regularisation, both pulling towards dq_cmd
+        w_last = w + self.regularization
+        if P is None:
+            P, c = self._eye * w_last, -w_last * command.dq
+        else:
+            P += self._eye * w_last
+            c -= w_last * command.dq
         return P, c
 
     def _solve_qp(self, P, c, lo, hi):
-        lo_s = np.where(np.isfinite(lo), lo, -_BIG)
-        hi_s = np.where(np.isfinite(hi), hi, _BIG)
+        lo_s = np.maximum(lo, -_BIG)  # solvers want finite bounds
+        hi_s = np.minimum(hi, _BIG)
         if self.solver == "osqp":
             return self._solve_osqp(P, c, lo_s, hi_s)
         if self.solver == "daqp":
             import daqp
 
-            sense = np.zeros(self._n, dtype=np.int32)
-            x, _, flag, _ = daqp.solve(P, c, np.zeros((0, self._n)), hi_s, lo_s, sense)
+            self._daqp_sense[:] = 0
+            x, _, flag, _ = daqp.solve(P, c, self._daqp_A, hi_s, lo_s, self._daqp_sense)
             if flag < 1:
                 return None, f"daqp exit flag {flag}"
             return np.asarray(x), "solved"
@@ -234,7 +241,7 @@ class QPResolver:
             self._osqp.update(Px=Px, q=c, l=lo, u=hi)
         res = self._osqp.solve(raise_error=False)
         status = str(res.info.status)
-        if res.info.status_val not in (1, 2) or res.x is None or not np.all(np.isfinite(res.x)):
+        if res.info.status_val not in (1, 2) or res.x is None or not np.isfinite(res.x).all():
             self._osqp = None  # rebuild next time from a clean state
             return None, status
         return np.asarray(res.x), status
@@ -264,31 +271,41 @@ def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-6):
     at_lo = x <= lo + tol * (1 + np.abs(lo))
     at_hi = ~at_lo & (x >= hi - tol * (1 + np.abs(hi)))
     fixed = at_lo | at_hi
+    if not fixed.any():
+        # no bound active: the optimum is the unconstrained one, where every level is exact
+        feasible = (dq_cmd >= lo - 1e-9).all() and (dq_cmd <= hi + 1e-9).all()
+        return dq_cmd.copy() if feasible else None
     z = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
     free = ~fixed
     nf = int(free.sum())
     if nf:
         xf = np.zeros(nf)
-        N = np.eye(nf)
+        N = None  # projector onto what earlier levels left free (None: identity)
         z_fixed = z[fixed]
         for A, b in (*levels, (None, dq_cmd)):
             if A is None:
-                Af, r = np.eye(len(dq_cmd))[:, free], b - z
+                r = (b - z)[free] - xf
+                M = np.eye(nf) if N is None else N
+                scale = np.sqrt(nf)
             else:
                 if A.shape[0] == 0:
                     continue
-                Af, r = A[:, free], b - A[:, fixed] @ z_fixed
-            r = r - Af @ xf
-            M = Af @ N
+                Af = A[:, free]
+                r = b - A[:, fixed] @ z_fixed - Af @ xf
+                M = Af if N is None else Af @ N
+                scale = np.sqrt((Af * Af).sum())
             u, s, vt = np.linalg.svd(M, full_matrices=False)
             # rank relative to the level itself, not to what the projection left of it
-            keep = s > 1e-9 * max(float(np.sqrt((Af * Af).sum())), 1e-300)
+            keep = s > 1e-9 * max(float(scale), 1e-300)
             if not keep.any():
                 continue
             u, s, vt = u[:, keep], s[keep], vt[keep]
-            xf = xf + N @ (vt.T @ ((u.T @ r) / s))
-            N = N - N @ (vt.T @ vt)
+            step = vt.T @ ((u.T @ r) / s)
+            xf = xf + (step if N is None else N @ step)
+            N = (np.eye(nf) if N is None else N) - vt.T @ vt
+            if keep.sum() >= nf or np.abs(N).max() < 1e-12:
+                break  # nothing left free for lower levels
         z[free] = xf
-    if np.any(z < lo - 1e-9) or np.any(z > hi + 1e-9):
+    if (z < lo - 1e-9).any() or (z > hi + 1e-9).any():
         return None
     return z

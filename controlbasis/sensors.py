@@ -18,6 +18,7 @@ from controlbasis.model import Convention, RobotModel
 __all__ = ["FrameSensor", "JointPositionSensor", "WrenchSensor", "WORLD"]
 
 WORLD = "world"
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class FrameSensor:
@@ -49,6 +50,9 @@ class FrameSensor:
 
     def jacobian(self, convention: Convention | str = Convention.LOCAL_WORLD_ALIGNED) -> np.ndarray:
         """(6, nv) frame Jacobian, linear rows first."""
+        if convention is Convention.LOCAL_WORLD_ALIGNED:
+            m = self.model
+            return pin.getFrameJacobian(m.model, m.data, self.frame_index, _LWA)
         return self.model.frame_jacobian(self.frame_index, convention)
 
     def __repr__(self) -> str:
@@ -144,7 +148,8 @@ class WrenchSensor:
 
     def jacobian(self) -> np.ndarray:
         """(6, nv) LOCAL_WORLD_ALIGNED Jacobian of the sensor frame (point of application)."""
-        return self.model.frame_jacobian(self.frame_index, Convention.LOCAL_WORLD_ALIGNED)
+        m = self.model
+        return pin.getFrameJacobian(m.model, m.data, self.frame_index, _LWA)
 
     def __repr__(self) -> str:
         return f"WrenchSensor({self.frame!r}, expressed_in={self.expressed_in!r})"

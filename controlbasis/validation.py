@@ -32,6 +32,14 @@ def as_rotation(value: ArrayLike, field: str) -> np.ndarray:
         raise ValueError(f"{field}: expected a 3x3 rotation matrix, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{field}: rotation must be finite")
-    if np.abs(arr.T @ arr - np.eye(3)).max() > 1e-6 or np.linalg.det(arr) < 0:
+    if np.abs(arr.T @ arr - _I3).max() > 1e-6 or _det3(arr) < 0:
         raise ValueError(f"{field}: matrix is not a rotation (R^T R != I or det < 0)")
     return arr.copy()
+
+
+_I3 = np.eye(3)
+
+
+def _det3(m: np.ndarray) -> float:
+    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)

@@ -1,0 +1,143 @@
+"""Per-control-step cost: controlbasis vs pink, Panda, pose dominant + posture subordinate.
+
+Both sides do the same work per step: forward kinematics and Jacobians at q, the pose task
+(tool frame to a moving target) with a posture task below it, joint position limits over the
+next step and velocity limits, one QP solve, integration. controlbasis uses
+`subject_to(posture, pose, mode="task")` through `QPResolver(skip_feasible=False)` (a QP is
+solved every step); pink uses FrameTask + PostureTask with its default configuration and
+velocity limits through `solve_ik`. The four variants run interleaved in one loop (same
+process, same targets), 2000 timed steps after 200 warm-up steps. Prints one JSON line.
+
+    pip install '.[bench]' && python benchmarks/control_step.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from controlbasis import (  # noqa: E402
+    Effector,
+    QPResolver,
+    RobotModel,
+    pose_controller,
+    posture_controller,
+    subject_to,
+)
+
+DT = 0.005
+FRAME = "panda_hand_tcp"
+HOME = np.array([0.0, -0.4, 0.0, -2.2, 0.0, 1.9, 0.8])
+
+
+def target_at(T0: pin.SE3, k: int) -> pin.SE3:
+    """A target circling 5 cm around the start pose and tilting 0.2 rad (period 2 s)."""
+    a = 2 * np.pi * k * DT / 2.0
+    T = pin.SE3(T0)
+    T.translation = T0.translation + 0.05 * np.array([np.cos(a) - 1, np.sin(a), 0.5 * np.sin(a)])
+    T.rotation = T0.rotation @ pin.exp3(np.array([0.2 * np.sin(a), 0.0, 0.0]))
+    return T
+
+
+class Ours:
+    def __init__(self, solver: str):
+        self.model = RobotModel.load(
+            "panda", locked_joints={"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+        )
+        arm = Effector(self.model)
+        self.pose = pose_controller(arm, FRAME, gain=1.0 / DT * 0.5)
+        posture = posture_controller(arm, HOME, gain=1.0)
+        self.controller = subject_to(posture, self.pose, mode="task")
+        self.qp = QPResolver(arm, dt=DT, solver=solver, skip_feasible=False)
+        self.q = HOME.copy()
+
+    def step(self, target: pin.SE3) -> None:
+        self.pose.reference = target
+        result = self.qp.step(self.controller, self.q)
+        if not result.ok:
+            raise RuntimeError(result.reason)
+        self.q = result.q_next
+
+
+class Pink:
+    def __init__(self, solver: str):
+        import pink
+        from pink.tasks import FrameTask, PostureTask
+
+        self.pink = pink
+        model = RobotModel.load(
+            "panda", locked_joints={"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+        ).model
+        self.configuration = pink.Configuration(model, model.createData(), HOME.copy())
+        # pink's gain 0.5 per step matches our pose gain 0.5/dt
+        self.frame_task = FrameTask(FRAME, position_cost=1.0, orientation_cost=1.0, gain=0.5)
+        posture = PostureTask(cost=1e-3)
+        posture.set_target(HOME.copy())
+        self.tasks = [self.frame_task, posture]
+        self.solver = solver
+
+    def step(self, target: pin.SE3) -> None:
+        self.frame_task.set_target(target)
+        v = self.pink.solve_ik(self.configuration, self.tasks, DT, solver=self.solver)
+        self.configuration.integrate_inplace(v, DT)  # integrates and updates kinematics
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--warmup", type=int, default=200)
+    args = parser.parse_args()
+
+    variants = {
+        "ours_osqp": Ours("osqp"),
+        "ours_daqp": Ours("daqp"),
+        "pink_osqp": Pink("osqp"),
+        "pink_daqp": Pink("daqp"),
+    }
+    model = variants["ours_osqp"].model
+    model.update(HOME)
+    T0 = model.frame_pose(FRAME)
+    times = {name: [] for name in variants}
+    for k in range(args.warmup + args.steps):
+        target = target_at(T0, k)
+        for name, variant in variants.items():
+            t0 = time.perf_counter_ns()
+            variant.step(target)
+            dt_ns = time.perf_counter_ns() - t0
+            if k >= args.warmup:
+                times[name].append(dt_ns / 1e3)
+    out: dict[str, object] = {"robot": "panda (7 arm joints)", "steps": args.steps}
+    for name, t in times.items():
+        arr = np.array(t)
+        out[f"{name}_median_us"] = round(float(np.median(arr)), 1)
+        out[f"{name}_p99_us"] = round(float(np.percentile(arr, 99)), 1)
+    for solver in ("daqp", "osqp"):
+        for stat, suffix in (("median", ""), ("p99", "_p99")):
+            ours, pink = out[f"ours_{solver}_{stat}_us"], out[f"pink_{solver}_{stat}_us"]
+            out[f"ratio_{solver}{suffix}"] = round(ours / pink, 3)
+    # tracking sanity: every variant must still follow the target
+    final = target_at(T0, args.warmup + args.steps - 1)
+    for name, variant in variants.items():
+        if name.startswith("ours"):
+            variant.model.update(variant.q)
+            T = variant.model.frame_pose(FRAME)
+        else:
+            T = variant.configuration.get_transform_frame_to_world(FRAME)
+        out[f"{name}_tracking_error_mm"] = round(
+            1e3 * float(np.linalg.norm(T.translation - final.translation)), 3
+        )
+    out["python"] = platform.python_version()
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
