@@ -41,7 +41,8 @@ class AssemblyState:
     seat_gap_m: float            # Z_F of the M origin (0 = seated; > 0 above)
     lateral_offset_m: tuple[float, float]   # X_F, Y_F of the M origin
     tilt_rad: float              # angle between Z_M and Z_F
-    penetration_m: float         # deepest cover/tray contact (0 if none)
+    penetration_m: float         # deepest loaded cover/tray contact (0 if none)
+    overlap_m: float             # deepest geometric overlap of any contact point
     in_contact: bool
     seat_tolerance_m: float
     tilt_tolerance_rad: float
@@ -63,10 +64,15 @@ class AssemblyState:
         return {"engaged": self.engaged, "hooks_engaged": self.hooks_engaged,
                 "seat_gap_m": self.seat_gap_m, "tilt_rad": self.tilt_rad,
                 "lateral_offset_m": list(self.lateral_offset_m),
-                "penetration_m": self.penetration_m, "in_contact": self.in_contact,
+                "penetration_m": self.penetration_m, "overlap_m": self.overlap_m,
+                "in_contact": self.in_contact,
                 "hooks": [{"name": h.name, "angle_rad": h.angle_rad,
                            "deflection_m": h.deflection_m, "engaged": h.engaged}
                           for h in self.hooks]}
+
+
+LOADED_N = 0.5
+"""Normal force above which a contact point counts for `penetration_m`."""
 
 
 class GroundTruthProbe:
@@ -103,7 +109,12 @@ class GroundTruthProbe:
             hooks.append(HookState(site.name, float(q), float(self.hook.deflection_m(q)),
                                    (float(c[0]), float(c[1]), float(c[2])), eng))
         cps = p.getContactPoints(self.hand, self.tray, physicsClientId=cid)
-        pen = max([0.0] + [-cp[8] for cp in cps])
+        # penetration: points that carried >= LOADED_N in the last step (the solver is holding
+        # them); overlap: also the points that came into overlap during the step's integration
+        # and are resolved by the next steps (about one step of travel at an impact,
+        # snap-sim.md 4: 0.25 mm at 1 kHz), which carry (almost) no force yet
+        pen = max([0.0] + [-cp[8] for cp in cps if cp[9] >= LOADED_N])
+        overlap = max([0.0] + [-cp[8] for cp in cps])
         return AssemblyState(tuple(hooks), float(M.p[2]), (float(M.p[0]), float(M.p[1])),
-                             float(np.arccos(np.clip(M.R[2, 2], -1.0, 1.0))), float(pen), bool(cps),
-                             self.seat_tol, self.tilt_tol)
+                             float(np.arccos(np.clip(M.R[2, 2], -1.0, 1.0))), float(pen),
+                             float(overlap), bool(cps), self.seat_tol, self.tilt_tol)

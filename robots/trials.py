@@ -55,7 +55,7 @@ def run_straight_insertion(world: SnapWorld, motion: StraightInsertion = Straigh
     n = int(round((t_move + motion.hold_s) / world.control_period_s))
     out: dict[str, list] = {k: [] for k in ("t", "wrench_sensor", "wrench_world", "seat_gap",
                                             "hooks_engaged", "engaged", "penetration",
-                                            "in_contact", "wrench_world_1khz", "t_1khz")}
+                                            "overlap", "in_contact", "wrench_world_1khz", "t_1khz")}
     dt = world.dt
     for i in range(n):
         z = max(motion.start_height_m - motion.speed_m_s * (i + 1) * world.control_period_s,
@@ -71,6 +71,7 @@ def run_straight_insertion(world: SnapWorld, motion: StraightInsertion = Straigh
         out["hooks_engaged"].append(gt.hooks_engaged)
         out["engaged"].append(gt.engaged)
         out["penetration"].append(gt.penetration_m)
+        out["overlap"].append(gt.overlap_m)
         out["in_contact"].append(gt.in_contact)
         raw = world.wrench_sensor_physics_rate()
         out["wrench_world_1khz"].extend(np.hstack([raw[:, :3] @ R.T, raw[:, 3:] @ R.T]))
@@ -114,4 +115,5 @@ def insertion_signature(log: dict[str, np.ndarray], hold_s: float = 0.2) -> dict
             "engaged_final": bool(log["engaged"][-1]),
             "seat_gap_final_m": float(log["seat_gap"][-1]),
             "max_penetration_m": float(np.max(log["penetration"])),
+            "max_overlap_m": float(np.max(log["overlap"])),
             "released": bool(i_rel < len(t))}

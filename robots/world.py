@@ -70,7 +70,7 @@ class WorldConfig:
     gui: bool = False
     wrist_stiffness_N_per_m: float = 20000.0
     wrist_damping_ratio: float = 0.3
-    contact_stiffness_N_per_m: float | None = 1e6   # soft contacts: no spurious seated moments
+    contact_stiffness_N_per_m: float | None = None  # hard contacts; 1e7 = soft (see docstring)
     contact_damping_ratio: float = 0.3
     constraint_max_force_N: float = 2000.0
     ft_filter: str = "none"                        # "none" | "pivot" (pivot.md 4.5 IIR)
