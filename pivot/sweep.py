@@ -534,10 +534,14 @@ class SweepSummary:
 OnResult = Callable[[TrialOutput], None]
 
 
-def _ignore_sigint() -> None:
+def _init_worker() -> None:
     # Ctrl-C reaches the whole foreground process group; the driver decides what to do,
     # so workers finish (or lose) their current trial quietly instead of dumping tracebacks.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # stdout belongs to the driver (`--json` prints one line there); native libraries such as
+    # pybullet print banners from C, so redirect the file descriptor, not just sys.stdout.
+    sys.stdout.flush()
+    os.dup2(2, 1)
 
 
 def _worker_died(spec: TrialSpec) -> TrialOutput:
@@ -577,7 +581,7 @@ def _run_pool(runner: TrialRunner, todo: list[TrialSpec], workers: int, on_resul
               interrupt: _Interrupt) -> list[TrialSpec]:
     """Drain ``todo`` through one pool; return the in-flight specs if a worker died."""
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=_ignore_sigint)
+                               initializer=_init_worker)
     running: dict[Future, TrialSpec] = {}
     try:
         while todo or running:

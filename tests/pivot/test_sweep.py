@@ -44,8 +44,11 @@ class FakeTrial:
     delay_s: float = 0.0
     crash_ids: tuple[int, ...] = ()
     kill_ids: tuple[int, ...] = ()
+    banner: bool = False
 
     def __call__(self, spec: TrialSpec, trial_dir: Path) -> None:
+        if self.banner:  # like pybullet's C-level "build time" banner
+            os.write(1, b"banner on stdout\n")
         if spec.index in self.kill_ids:
             os.kill(os.getpid(), signal.SIGKILL)
         if spec.index in self.crash_ids:
@@ -202,6 +205,13 @@ def test_another_sweep_in_the_folder_is_refused(tmp_path):
                   progress=False)
     with pytest.raises(SweepError, match="--workers"):
         run_sweep(PLAN, out, runner=FakeTrial(), workers=0, progress=False)
+
+
+def test_workers_keep_stdout_clean_for_json(tmp_path, capfd):
+    run_sweep(SweepPlan(**{**PLAN.__dict__, "n": 2}), tmp_path / "s",
+              runner=FakeTrial(banner=True), progress=False)
+    captured = capfd.readouterr()
+    assert "banner" not in captured.out and "banner on stdout" in captured.err
 
 
 def test_ray_missing_is_a_clear_error(tmp_path, monkeypatch):
