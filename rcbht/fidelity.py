@@ -449,6 +449,12 @@ def _load_layer_checks() -> None:
         except ModuleNotFoundError as exc:
             if exc.name != name:
                 raise
+    # Run as ``python -m rcbht.fidelity`` this module is ``__main__``, and the row modules
+    # registered into the importable copy ``rcbht.fidelity``: take their rows over.
+    registry = sys.modules.get("rcbht.fidelity")
+    if registry is not None and registry.CHECKS is not CHECKS:
+        for check in registry.CHECKS:
+            register(check)
 
 
 if __name__ == "__main__":
