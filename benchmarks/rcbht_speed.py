@@ -110,7 +110,87 @@ def bench_per_layer(trials: list[Trial]) -> dict:
     return {"layer_median_ms": {k: _median_ms(v) for k, v in acc.items() if v}}
 
 
-STAGES: list[Callable[[list[Trial]], dict]] = [bench_layers, bench_per_layer]
+def bench_verifier(trials: list[Trial]) -> dict:
+    """SnapVerifier on top of the layers: features + verdict per trial (the taxonomy itself is
+    not timed), and the time to fit on all labelled trials (features from the matrices, model
+    selection, calibration, failed-state head)."""
+    from rcbht.evaluation import discover_manifests, read_labels
+    from rcbht.features import matrices_from_taxonomy
+    from rcbht.verifier import SnapVerifier
+
+    profile = get_profile("rcbht-2016")
+    mats, sizes = [], []
+    for trial in trials:
+        try:
+            tax = analyze(trial, profile)
+        except Exception:
+            continue
+        mats.append(matrices_from_taxonomy(tax, trial.state_times_s, trial.t_end_s, trial.name))
+        sizes.append(trial.n_samples)
+    labels = read_labels(discover_manifests([t.path for t in trials]))
+    lab = [labels[m.name].success if m.name in labels else None for m in mats]
+    train = [(m, "success" if v else "failure") for m, v in zip(mats, lab, strict=True)
+             if v is not None]
+    out: dict = {"verifier_fit_s": None, "verifier_median_ms": None}
+    if len({y for _, y in train}) == 2:
+        t0 = time.perf_counter()
+        model = SnapVerifier().fit([m for m, _ in train], [y for _, y in train])
+        out["verifier_fit_s"] = round(time.perf_counter() - t0, 3)
+        out["verifier_fit_n"] = len(train)
+        out["verifier_model"] = model.candidate_
+    else:  # no labels (fixtures only): time the predictions of a model fitted on the fly
+        model = SnapVerifier(model_type="logistic_regression").fit(
+            mats, ["success" if i % 2 else "failure" for i in range(len(mats))])
+    model.verify(mats[:1], top_k=8)  # warm-up
+    per_trial = []
+    for m in mats:
+        t0 = time.perf_counter()
+        model.verify([m], top_k=8)
+        per_trial.append(time.perf_counter() - t0)
+    near_2000 = [t for t, n in zip(per_trial, sizes, strict=True) if 1800 <= n <= 2200]
+    out["verifier_median_ms"] = _median_ms(near_2000 or per_trial)
+    out["verifier_median_ms_all"] = _median_ms(per_trial)
+    return out
+
+
+def bench_full(trials: list[Trial]) -> dict:
+    """pRCBHT end to end per trial: layers (``analyze``) + Bayes filter + HLB beliefs + SVL
+    verdict (``PRCBHT.predict``), with the bundled model (``rcbht verify``'s default) and with
+    the default ``rcbht-2016`` filter; ``prcbht_median_ms`` is the probabilistic part alone."""
+    from rcbht.prcbht import PRCBHT, to_llb_trial
+    from rcbht.prcbht_cli import bundled_model_path
+    from rcbht.svl import PAPER_THRESHOLDS
+
+    path = bundled_model_path()
+    bundled = (PRCBHT.load(path) if path.is_file()
+               else PRCBHT.from_shipped_tables(PAPER_THRESHOLDS))
+    code = PRCBHT.from_shipped_tables(PAPER_THRESHOLDS, profile="rcbht-2016")
+    full, prob, prob_code, sizes = [], [], [], []
+    for trial in trials:
+        try:
+            t0 = time.perf_counter()
+            llb = to_llb_trial(trial)
+            t1 = time.perf_counter()
+            bundled.predict(llb)
+            t2 = time.perf_counter()
+            code.predict(llb)
+            t3 = time.perf_counter()
+        except Exception:
+            continue
+        full.append(t2 - t0)
+        prob.append(t2 - t1)
+        prob_code.append(t3 - t2)
+        sizes.append(trial.n_samples)
+    near = [i for i, n in enumerate(sizes) if 1800 <= n <= 2200] or list(range(len(sizes)))
+    return {"full_median_ms": _median_ms([full[i] for i in near]),
+            "full_median_ms_all": _median_ms(full),
+            "prcbht_median_ms": _median_ms([prob[i] for i in near]),
+            "prcbht_code_filter_median_ms": _median_ms([prob_code[i] for i in near]),
+            "full_model": bundled.profile}
+
+
+STAGES: list[Callable[[list[Trial]], dict]] = [bench_layers, bench_per_layer, bench_verifier,
+                                                bench_full]
 
 
 def main(argv: list[str] | None = None) -> int:

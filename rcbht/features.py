@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -237,6 +238,11 @@ def feature_table(include_prcbht: bool = True) -> list[FeatureSpec]:
 
 def feature_names(include_prcbht: bool = False) -> list[str]:
     """Every expanded feature name, in vector order."""
+    return list(_feature_names(include_prcbht))
+
+
+@lru_cache(maxsize=2)
+def _feature_names(include_prcbht: bool) -> tuple[str, ...]:
     names = [spec.pattern for spec in _TRIAL_FEATURES]
     for state in STATES:
         names += [spec.pattern.format(state=state) for spec in _STATE_FEATURES]
@@ -245,7 +251,7 @@ def feature_names(include_prcbht: bool = False) -> list[str]:
     if include_prcbht:
         for state in STATES[1:]:
             names += [spec.pattern.format(state=state) for spec in PRCBHT_STATE_FEATURES]
-    return names
+    return tuple(names)
 
 
 def feature_group(name: str) -> str:
@@ -430,6 +436,22 @@ class FeatureExtractor:
                 window = StateWindow(window.state, False, math.nan, math.nan, False)
             vec += state_features(window, matrices)
         return np.asarray(vec, dtype=float)
+
+    def transform_prefixes(
+        self, matrices: TaxonomyMatrices, ns: Sequence[int] = (2, 3, 4)
+    ) -> dict[int, np.ndarray]:
+        """`transform_states(matrices, n)` for several n, computing each window once."""
+        windows = self.windows(matrices)
+        per_state = [state_features(w, matrices) for w in windows]
+        width = len(per_state[0])
+        out = {}
+        for n in ns:
+            reached = sum(1 for w in windows[:n] if w.reached)
+            vec = [float(reached)]
+            for i, feats in enumerate(per_state):
+                vec += feats if i < n else [0.0] * width
+            out[n] = np.asarray(vec, dtype=float)
+        return out
 
     def transform_one(self, matrices: TaxonomyMatrices) -> np.ndarray:
         return self.transform_states(matrices, len(STATES))

@@ -383,8 +383,10 @@ def _prcbht_predict(feats: VariantFeatures, y, train, test) -> tuple[np.ndarray,
     if PRCBHT is None:
         return np.zeros(len(test), int), "rcbht.prcbht not available"
     try:
+        # as the pRCBHT's own protocol: successes whose state file has four times
         succ = [feats.llb_trials[i] for i in train
-                if y[i] == 1 and feats.llb_trials[i] is not None]
+                if y[i] == 1 and feats.llb_trials[i] is not None
+                and len(feats.llb_trials[i].state_times_s) == 4]
         model = PRCBHT().fit(succ)
         pred = np.zeros(len(test), int)
         for j, i in enumerate(test):

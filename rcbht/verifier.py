@@ -43,6 +43,20 @@ class ModelFormatError(ValueError):
     """A model file that is not a SnapVerifier file of a supported version (one-line message)."""
 
 
+def _single_thread():
+    """BLAS/OpenMP limited to one thread: these problems are tiny, and on a busy machine
+    multi-threaded BLAS spins (10x slower measured on 2 shared cores)."""
+    global _CONTROLLER
+    if _CONTROLLER is None:  # scanning the loaded libraries is slow: do it once
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1)
+
+
+_CONTROLLER = None
+
+
 # ---- inputs --------------------------------------------------------------------------------
 
 
@@ -364,11 +378,9 @@ class SnapVerifier:
     def prefix_features(self, trials: Sequence) -> dict[int, np.ndarray]:
         """Feature matrices knowing only the first n states, n = 2, 3, 4."""
         fe = self._extractor()
-        mats = [trial_matrices(t, self.profile) for t in trials]
-        return {
-            n: np.asarray([fe.transform_states(m, n) for m in mats], float).reshape(len(mats), -1)
-            for n in (2, 3, 4)
-        }
+        rows = [fe.transform_prefixes(trial_matrices(t, self.profile)) for t in trials]
+        return {n: np.asarray([r[n] for r in rows], float).reshape(len(rows), -1)
+                for n in (2, 3, 4)}
 
     # -- fit
     def fit(self, trials: Sequence, labels: Sequence, groups: Sequence | None = None):
@@ -392,6 +404,10 @@ class SnapVerifier:
         if len(np.unique(y)) < 2:
             raise ValueError("training needs both successes and failures "
                              f"(got only {'successes' if y[0] else 'failures'})")
+        with _single_thread():
+            return self._fit_features(prefix, y, groups)
+
+    def _fit_features(self, prefix, y, groups):
         g = np.asarray(groups if groups is not None else np.arange(len(y)))
         cols = self._columns()
         X = np.asarray(prefix[4], float)[:, cols]
@@ -432,7 +448,8 @@ class SnapVerifier:
                 "scorer": _fit_scorer(head_cand, Xn, y, self.random_state),
                 "calibration": [float(hcal[0]), float(hcal[1])],
             }
-        self.feature_names_ = [feature_names()[i] for i in cols]
+        names = feature_names()
+        self.feature_names_ = [names[i] for i in cols]
         self.columns_ = cols.tolist()
         self.n_train_ = int(len(y))
         self.class_counts_ = {"success": int(y.sum()), "failure": int(len(y) - y.sum())}
@@ -447,7 +464,8 @@ class SnapVerifier:
         """(n, 2) [P(failure), P(success)] from full feature rows (`features()` order)."""
         self._check_fitted()
         X = np.atleast_2d(np.asarray(X_full, float))[:, self.columns_]
-        p = _calibrated(self.scorer_, self.calibration_, X)
+        with _single_thread():
+            p = _calibrated(self.scorer_, self.calibration_, X)
         return np.column_stack([1.0 - p, p])
 
     def predict_proba(self, trials: Sequence) -> np.ndarray:
@@ -490,12 +508,9 @@ class SnapVerifier:
         """Per trial: verdict, failed_state, per-state beliefs and (top_k>0) contributions."""
         self._check_fitted()
         mats = [trial_matrices(t, self.profile) for t in trials]
-        fe = self._extractor()
-        prefix = {
-            n: np.asarray([fe.transform_states(m, n) for m in mats], float).reshape(len(mats), -1)
-            for n in (2, 3, 4)
-        }
-        beliefs = self.state_beliefs_features(prefix)
+        prefix = self.prefix_features(mats)
+        with _single_thread():
+            beliefs = self.state_beliefs_features(prefix)
         names = feature_names()
         i_reached = [names.index(f"{s}.reached") for s in STATES]
         results = []
@@ -578,7 +593,8 @@ class SnapVerifier:
             caps_s=p["caps_s"], use_state_features=p["use_state_features"],
             threshold=p["threshold"], random_state=p["random_state"], profile=p["profile"],
         )
-        if data["feature_names"] != [feature_names()[i] for i in data["columns"]]:
+        names = feature_names()
+        if data["feature_names"] != [names[i] for i in data["columns"]]:
             raise ModelFormatError(f"{source}: feature names differ from this code's features")
         model.feature_names_ = list(data["feature_names"])
         model.columns_ = list(data["columns"])
