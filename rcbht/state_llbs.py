@@ -160,8 +160,8 @@ def state_lists(
         if owner is None:
             # ends after the last reached (possibly capped) state: clip into that state
             last = max((s for s, b in enumerate(bounds) if b is not None), default=None)
-            if last is None or te <= bounds[last][1]:
-                continue
+            if last is None or te <= bounds[last][1] or ts >= bounds[last][1]:
+                continue  # ends before the first state, or lies wholly after the (capped) end
             owner, te = last, bounds[last][1]
         for s in range(owner + 1):
             b = bounds[s]

@@ -50,8 +50,8 @@ def test_state_lists_split_an_llb_over_states_by_hand():
     np.testing.assert_allclose(lists["Mating"], [[1, 2.5, 3.5]])
     capped = state_windows((0.0, 1.0, 2.0, 2.5), 3.5, mating_cap_s=0.5)
     assert capped["Mating"].end_s == 3.0
-    lists = state_lists(llb_matrix([(FX, 0.0, 3.5)]), capped, 3.5)
-    np.testing.assert_allclose(lists["Mating"], [[0, 2.5, 3.0]])
+    lists = state_lists(llb_matrix([(FX, 0.0, 3.1), (AL, 3.1, 3.5)]), capped, 3.5)
+    np.testing.assert_allclose(lists["Mating"], [[0, 2.5, 3.0]])  # AL after the cap: dropped
 
 
 def test_training_formulas_by_hand():
