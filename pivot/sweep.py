@@ -205,16 +205,20 @@ class TrialRunner(Protocol):
 
 @dataclass(frozen=True)
 class PivotTrialRunner:
-    """The real trial: :func:`pivot.trial.run_trial` with the spec's seed and deviations."""
+    """The real trial: :func:`pivot.trial.run_trial` with the spec's seed and deviations.
+
+    ``max_time_s`` overrides the profile's maximum trial length (s) when given.
+    """
 
     profile: str = "paper"
+    max_time_s: float | None = None
 
     def __call__(self, spec: TrialSpec, trial_dir: Path) -> None:
         from pivot import trial as pivot_trial  # imported in the worker, after spawn
 
         config = pivot_trial.TrialConfig(
             out_dir=trial_dir, dx=spec.dx_m, dy=spec.dy_m, dyaw=spec.dyaw_rad,
-            seed=spec.seed, profile=self.profile)
+            seed=spec.seed, profile=self.profile, max_time_s=self.max_time_s)
         pivot_trial.run_trial(config)
 
 

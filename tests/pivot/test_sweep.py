@@ -275,6 +275,27 @@ def test_interrupted_sweep_loses_nothing_finished_and_resumes(tmp_path, sig):
     assert not any((out / ".partial").iterdir())
 
 
+def test_real_pivot_trials_identical_whatever_the_workers(tmp_path):
+    pytest.importorskip("pivot.trial")
+    from pivot.sweep import PivotTrialRunner
+
+    plan = SweepPlan(n=3, mode="grid", dx_range_m=(0.0, 0.004), seed=11)
+    runner = PivotTrialRunner(max_time_s=1.5)  # short: the Approach only
+    one = run_sweep(plan, tmp_path / "w1", runner=runner, workers=1, progress=False)
+    two = run_sweep(plan, tmp_path / "w2", runner=runner, workers=2, progress=False)
+    assert one.n_crashed == two.n_crashed == 0 and one.n_finished == 3
+    assert manifest_rows(tmp_path / "w1") == manifest_rows(tmp_path / "w2")
+    got = trial_bytes(tmp_path / "w1")
+    assert got == trial_bytes(tmp_path / "w2")
+    assert {"R_Torques.dat", "R_State.dat", "trial.json"} <= {k.split("/")[1] for k in got}
+    for row in manifest_rows(tmp_path / "w1"):
+        trial = json.loads((tmp_path / "w1" / row["trial_id"] / "trial.json").read_text())
+        assert row["outcome"] == trial["outcome"] and int(row["seed"]) == trial["seed"]
+        assert float(row["dx_m"]) == trial["deviations"]["dx_m"]
+        n_hooks = len(trial["ground_truth"]["hooks"])
+        assert n_hooks > 0 and sum(k.startswith("engaged_") for k in row) == n_hooks
+
+
 @pytest.mark.ray
 def test_ray_backend_gives_the_local_manifest(tmp_path):
     ray = pytest.importorskip("ray")
