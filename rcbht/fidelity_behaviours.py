@@ -33,7 +33,12 @@ from rcbht.fidelity import (
     register,
     stage,
 )
-from rcbht.hlb import HLBResult, HLBStateAssignmentError, high_level_behaviours
+from rcbht.hlb import (
+    HLBResult,
+    HLBStateAssignmentError,
+    assign_to_states,
+    high_level_behaviours,
+)
 from rcbht.profiles import AXES
 from rcbht.writers import format_hlbehaviors, format_llbehaviors
 
@@ -147,6 +152,22 @@ def _score_hlb_octave(ctx: TrialContext) -> Score:
     return Score(0.0, 1.0, [f"{ctx.trial_dir.name}: HLB {ours} vs {ref}"])
 
 
+def _score_hlb_state_lists(ctx: TrialContext) -> Score:
+    """The LLB labels assigned to each state (``hlb_statelbl.csv``), as lists per state/axis."""
+    path = ctx.trial_dir / "rcbht_octave" / "full_precision" / "hlb_statelbl.csv"
+    ref: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for line in path.read_text().splitlines()[1:]:
+        s, a, slot, code = (int(v) for v in line.split(","))
+        ref.setdefault((s - 1, a - 1), []).append((slot, code))
+    theirs = {k: [c for _, c in sorted(v)] for k, v in ref.items()}
+    per_state = assign_to_states([st.final for st in _llb_stages(ctx)], ctx.state_vector,
+                                 ctx.profile.hlb.stale_state_assignment)
+    ours = {(s, a): codes for s, axes in enumerate(per_state)
+            for a, codes in enumerate(axes) if codes}
+    ok = ours == theirs
+    return Score(float(ok), 1.0, [] if ok else [f"{ctx.trial_dir.name}: state LLB lists differ"])
+
+
 def _score_hlb_file(ctx: TrialContext) -> Score:
     res = _hlb(ctx)
     path = ctx.trial_dir / "rcbht_octave" / "hlBehaviors" / "hlBehaviors.txt"
@@ -223,6 +244,7 @@ register(LayerCheck("LLB matrices stage by stage", "rcbht_octave", "axes", _scor
 register(LayerCheck("LLB matrices end to end", "rcbht_octave", "axes", _score_llb_e2e))
 register(LayerCheck("llBehaviors files byte for byte", "rcbht_octave", "axes",
                     _score_llb_files))
+register(LayerCheck("HLB state LLB lists", "rcbht_octave", "trials", _score_hlb_state_lists))
 register(LayerCheck("HLB vector", "rcbht_octave", "trials", _score_hlb_octave, target=0.99))
 register(LayerCheck("hlBehaviors files byte for byte", "rcbht_octave", "trials",
                     _score_hlb_file))
