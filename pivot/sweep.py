@@ -657,6 +657,8 @@ def run_ray(runner: TrialRunner, specs: Sequence[TrialSpec], workers: int | None
     started = False
     if not ray.is_initialized():
         kwargs: dict = {"include_dashboard": False, "log_to_driver": False}
+        if address and address.startswith("ray://"):
+            kwargs = {"address": address}  # Ray Client takes no local-cluster options
         if address:
             kwargs["address"] = address
             # Ship this checkout's four packages with the job, so every node runs the same
