@@ -557,8 +557,9 @@ def _worker_died(spec: TrialSpec) -> TrialOutput:
 class _Interrupt:
     """Counts Ctrl-C presses in the driver: the first drains running trials, the second quits."""
 
-    def __init__(self) -> None:
+    def __init__(self, notify: Callable[[str], None] = lambda message: None) -> None:
         self.count = 0
+        self.notify = notify
 
 
 def run_local(runner: TrialRunner, specs: Sequence[TrialSpec], workers: int,
@@ -600,6 +601,8 @@ def _run_pool(runner: TrialRunner, todo: list[TrialSpec], workers: int, on_resul
                 interrupt.count += 1
                 if interrupt.count > 1:
                     raise
+                interrupt.notify(f"interrupted: finishing {len(running)} running trial(s); "
+                                 "Ctrl-C again to abandon them")
                 continue
             broken = False
             for future in done:
@@ -751,7 +754,9 @@ def run_sweep(
             if output.error is not None and not quiet:
                 bar.write(f"{output.spec.trial_id} crashed: {output.error}", file=sys.stderr)
 
-        interrupt = _Interrupt()
+        interrupt = _Interrupt(
+            notify=(lambda message: None) if quiet else
+            (lambda message: bar.write(message, file=sys.stderr)))
         try:
             if backend == "local":
                 run_local(runner, todo, workers, on_result, interrupt)
