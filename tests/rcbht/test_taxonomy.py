@@ -175,9 +175,7 @@ LLB_CODES = set(range(1, 9))
 
 @st.composite
 def random_trials(draw):
-    # n >= 7: with exactly 6 samples and a failing first window the final window holds one
-    # sample, which primitives.polyfit_octave does not handle yet (IndexError; lower layer)
-    n = draw(st.integers(min_value=7, max_value=260))
+    n = draw(st.integers(min_value=6, max_value=260))  # 6 = one regression window
     period = draw(st.sampled_from([0.005, 0.001, 0.01, 0.0137]))
     time_s = np.round(np.arange(n) * period, 6)
     kind = draw(st.sampled_from(["noise", "walk", "steps", "constant"]))
@@ -210,7 +208,7 @@ def check_invariants(tax: Taxonomy) -> None:
                 # original's single-sample segment (Finish = Start + Start/20, spec §3.2 n. 4),
                 # which overlaps the next one by that amount (also after clean-up merges)
                 assert b[3] == a[4] or a[4] == b[3] + b[3] / 20
-            assert prims[-1, 4] == t_end or prims[-1, 4] == prims[-1, 3] * 1.05
+            assert prims[-1, 4] in (t_end, t_end + t_end / 20)
             assert set(prims[:, 6].astype(int)) <= PRIM_LABELS
         assert set(ax.compositions[:, 0].astype(int)) <= MC_CLASSES
         assert set(ax.llbs[:, 0].astype(int)) <= LLB_CODES
