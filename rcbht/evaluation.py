@@ -269,7 +269,7 @@ def _summarise(test: Sequence[EvalTrial], verdicts: Mapping[str, bool | None],
 def evaluate(train_dirs: Sequence[Path], test_dirs: Sequence[Path], labels: Mapping[str,
              TrialLabel], profiles: Sequence[str], n_train_successes: int | None = 7,
              n_train_failures: int = 0, llb_source: str = "taxonomy",
-             train_source: str | None = None,
+             train_source: str | None = None, diagnose: bool = True,
              progress: Callable[[Iterable], Iterable] = lambda x: x) -> EvaluationReport:
     """Fit each profile on the training subset, judge the rest of the test folders."""
     from rcbht.prcbht import PRCBHT
@@ -326,6 +326,10 @@ def evaluate(train_dirs: Sequence[Path], test_dirs: Sequence[Path], labels: Mapp
             verdicts[t.trial_id] = out["verdict"] == "success"
             failed[t.trial_id] = out["failed_state"]
         methods[f"pRCBHT {prof}"] = {"verdicts": verdicts, **_summarise(test, verdicts, failed)}
+        if diagnose:
+            succ = [t.llb[tp] for t in test if t.label.success and tp in t.llb]
+            if succ:
+                models[prof]["diagnosis_test_successes"] = key_llb_diagnosis(model, succ)
     for name in BASELINES:
         verdicts = {t.trial_id: t.baselines.get(name) for t in test}
         methods[name] = {"verdicts": verdicts, "warning_only": name in WARNING_ONLY,
@@ -385,6 +389,10 @@ def report_markdown(report: EvaluationReport) -> str:
                 continue
             cells.append(f"{_f(ps['accuracy'])} (n={ps['n']})")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    for prof, m in report.models.items():
+        if m.get("diagnosis_test_successes"):
+            lines += ["", diagnosis_markdown(m["diagnosis_test_successes"],
+                                             f"What limits {prof} on the test successes")]
     return "\n".join(lines) + "\n"
 
 
@@ -419,3 +427,77 @@ def plot_confusion(report: EvaluationReport, path: Path) -> Path:
     plt.close(fig)
     tmp.replace(path)
     return path
+
+
+# ---------------------------------------------------------------------------------------------
+# What limits the verdicts: per state, axis and key LLB
+
+def key_llb_diagnosis(model, llb_trials: Sequence[LLBTrial]) -> dict[str, Any]:
+    """For the trials a fitted :class:`rcbht.prcbht.PRCBHT` judges, per state: how often it is
+    the failed state, and per axis the mean key-LLB factor over the state's transitional window
+    (key belief; AL+FX for AF; the running-max CT factor of the code's keys), split into
+    trials that pass and fail that state. The axis with the lowest factor among the failing
+    trials is what limits the state."""
+    from rcbht.hlb_belief import KEY_TABLES, key_factor, running_max_factor
+    from rcbht.prcbht import _verdict_json
+    from rcbht.state_llbs import AXES, PROB_LLBS, STATES
+
+    s = model.settings_
+    keys = KEY_TABLES[s.key_table]
+    acc: dict[str, dict[str, dict[str, list[float]]]] = {
+        st: {"pass": {a: [] for a in AXES}, "fail": {a: [] for a in AXES}} for st in STATES}
+    failed_at: dict[str, int] = {st: 0 for st in STATES}
+    unreached: dict[str, int] = {st: 0 for st in STATES}
+    for t in llb_trials:
+        tr = model.trace(t)
+        v = _verdict_json(tr.trial, model._verdict(tr))
+        if v["failed_state"]:
+            failed_at[v["failed_state"]] += 1
+        for st in STATES:
+            b = v["beliefs"][st]
+            if b["status"] == "unreached":
+                unreached[st] += 1
+                continue
+            bel, valid = tr.llb_beliefs[st]
+            w = slice(max(0, len(bel) - s.window), None)
+            group = "pass" if b["passed"] else "fail"
+            for ai, axis in enumerate(AXES):
+                key = keys[st][ai]
+                if key is None:
+                    continue
+                if key == "CT" and s.ct_running_max:
+                    f = running_max_factor(bel[:, ai, PROB_LLBS.index("CT")], valid[:, ai])
+                else:
+                    f = key_factor(bel[:, ai], key)
+                ok = valid[w, ai]
+                if ok.any():
+                    acc[st][group][axis].append(float(f[w][ok].mean()))
+    out: dict[str, Any] = {"key_table": s.key_table, "n_trials": len(llb_trials),
+                           "failed_state": failed_at, "unreached": unreached, "states": {}}
+    for st in STATES:
+        rows = {}
+        for axis in AXES:
+            if keys[st][AXES.index(axis)] is None:
+                continue
+            p, f = acc[st]["pass"][axis], acc[st]["fail"][axis]
+            rows[axis] = {"key": keys[st][AXES.index(axis)],
+                          "pass_mean": float(np.mean(p)) if p else None, "n_pass": len(p),
+                          "fail_mean": float(np.mean(f)) if f else None, "n_fail": len(f)}
+        limiting = [a for a in rows if rows[a]["fail_mean"] is not None]
+        out["states"][st] = {"axes": rows, "limiting_axis": min(
+            limiting, key=lambda a: rows[a]["fail_mean"]) if limiting else None}
+    return out
+
+
+def diagnosis_markdown(diag: Mapping[str, Any], title: str) -> str:
+    lines = [f"{title} ({diag['n_trials']} trials; keys {diag['key_table']}): failed state "
+             + ", ".join(f"{k} {v}" for k, v in diag["failed_state"].items())
+             + "; unreached " + ", ".join(f"{k} {v}" for k, v in diag["unreached"].items()),
+             "", "| state | axis (key) | mean key factor in window: passing | failing | "
+             "limiting |", "|---|---|---|---|---|"]
+    for st, d in diag["states"].items():
+        for axis, r in d["axes"].items():
+            lim = "**yes**" if axis == d["limiting_axis"] else ""
+            lines.append(f"| {st} | {axis} ({r['key']}) | {_f(r['pass_mean'])} (n={r['n_pass']})"
+                         f" | {_f(r['fail_mean'])} (n={r['n_fail']}) | {lim} |")
+    return "\n".join(lines) + "\n"
