@@ -286,12 +286,28 @@ def _per_source(records, y, pred, proba) -> dict:
     return out
 
 
+def session_of(trial_id: str) -> str:
+    """Recording session from the folder name: its date (YYYYMMDD), else 'undated'."""
+    import re
+
+    m = re.search(r"(20\d{6})", trial_id)
+    return m.group(1) if m else "undated"
+
+
 def summarise(records, pred, proba=None) -> dict:
     y = np.array([r.label for r in records])
     pred = np.asarray(pred, int)
     proba = None if proba is None else np.asarray(proba, float)
     res = binary_metrics(y, pred, proba)
     res["per_source"] = _per_source(records, y, pred, proba)
+    # Sessions that hold both classes: a verdict that only recognises the recording session
+    # (real_hiro: 2012 successes vs 2016 failures) scores at chance here.
+    sessions = np.array([session_of(r.trial_id) for r in records])
+    mixed = [s for s in np.unique(sessions) if len(np.unique(y[sessions == s])) == 2]
+    if mixed:
+        idx = np.isin(sessions, mixed)
+        res["mixed_sessions"] = {"sessions": mixed, **binary_metrics(
+            y[idx], pred[idx], None if proba is None else proba[idx])}
     return res
 
 
@@ -334,7 +350,7 @@ def _fit_predict_verifier(params: Mapping, feats: VariantFeatures, y, groups, tr
     if okt.any():
         beliefs[okt] = verifier.state_beliefs_features(
             {n: feats.prefix[n][test][okt] for n in (2, 3, 4)})
-    return proba, beliefs, verifier
+    return proba, beliefs, verifier.threshold_
 
 
 def _length_only(lengths, y, train, test) -> np.ndarray:
@@ -355,17 +371,18 @@ def _failed_state_accuracy(records, verifier_pred, failed_named) -> dict:
             "accuracy": correct / len(idx) if idx else None}
 
 
-def _name_failed_states(feats: VariantFeatures, beliefs, proba, threshold=0.5):
+def _name_failed_states(feats: VariantFeatures, beliefs, proba, cuts):
     names = feature_names()
     i_reached = [names.index(f"{s}.reached") for s in ("Approach", "Rotation", "Snap", "Mating")]
-    helper = SnapVerifier(threshold=threshold)
     out = []
     for k in range(len(proba)):
         if not feats.ok[k]:
             out.append("Rotation")
             continue
+        helper = SnapVerifier(threshold=float(cuts[k]))
+        helper.threshold_ = float(cuts[k])
         reached = [bool(feats.prefix[4][k, i] > 0.5) for i in i_reached]
-        out.append(helper.failed_state_from(reached, beliefs[k], proba[k] >= threshold))
+        out.append(helper.failed_state_from(reached, beliefs[k], proba[k] >= cuts[k]))
     return out
 
 
@@ -452,18 +469,19 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
             feats = feats_for(split, variant)
             params = _variant_params(variant, config.verifier_params)
             proba = np.zeros(len(recs))
+            cuts = np.full(len(recs), 0.5)
             beliefs = np.zeros((len(recs), 3))
             length_p = np.zeros(len(recs))
             prc = np.zeros(len(recs), int)
             prc_err = None
             for train, test in folds:
-                p, b, _ = _fit_predict_verifier(params, feats, y, groups, train, test)
-                proba[test], beliefs[test] = p, b
+                p, b, cut = _fit_predict_verifier(params, feats, y, groups, train, test)
+                proba[test], beliefs[test], cuts[test] = p, b, cut
                 length_p[test] = _length_only(feats.lengths_s, y, train, test)
                 if config.with_prcbht and variant == "full":
                     prc[test], prc_err = _prcbht_predict(feats, y, train, test)
-            pred = (proba >= 0.5).astype(int)
-            named = _name_failed_states(feats, beliefs, proba)
+            pred = (proba >= cuts).astype(int)
+            named = _name_failed_states(feats, beliefs, proba, cuts)
             methods = {
                 "SnapVerifier": summarise(recs, pred, proba),
                 "recording length only (LR on log length)": summarise(
@@ -502,7 +520,7 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
             if fb.ok.any():
                 proba[fb.ok] = v.predict_proba_features(fb.prefix[4][fb.ok])[:, 1]
             report["cross_domain"][f"{a} -> {b}"] = {
-                "SnapVerifier": summarise(rb, (proba >= 0.5).astype(int), proba),
+                "SnapVerifier": summarise(rb, (proba >= v.threshold_).astype(int), proba),
                 "chosen": v.candidate_,
             }
     return report
@@ -548,6 +566,14 @@ def report_markdown(report: Mapping) -> str:
             if fs and fs["n"]:
                 lines.append(f"\nFailed state named correctly: {fs['correct']}/{fs['n']} "
                              "(failures whose state file shows where they stopped).")
+            ms = vr["methods"]["SnapVerifier"].get("mixed_sessions")
+            if ms:
+                c = ms["confusion"]
+                lines.append(
+                    f"\nSnapVerifier on the sessions holding both classes "
+                    f"({', '.join(ms['sessions'])}; n={ms['n']}): balanced accuracy "
+                    f"{_fmt(ms['balanced_accuracy'])}, TP/FN/TN/FP {c['tp']}/{c['fn']}/"
+                    f"{c['tn']}/{c['fp']}.")
             per = vr["methods"]["SnapVerifier"]["per_source"]
             lines.append("\nSnapVerifier per source: " + "; ".join(
                 f"{s}: acc {_fmt(m['accuracy'])} (n={m['n']})" for s, m in per.items()) + "\n")

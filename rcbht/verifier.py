@@ -306,7 +306,9 @@ class SnapVerifier:
         out-of-fold scores the Platt calibration is fitted on).
     caps_s: per-state window caps in s after the state's start (Mating default 2 s).
     use_state_features: False drops the state-file feature group (leak control).
-    threshold: success iff calibrated P(success) >= threshold.
+    threshold: success iff calibrated P(success) >= threshold; "prior" (default) uses the
+        training set's success rate, the cut that maximises balanced accuracy for calibrated
+        probabilities (the classes are unbalanced: 54/13 in real_hiro).
     random_state: seed of the folds and of the trees' subsampling.
     """
 
@@ -318,7 +320,7 @@ class SnapVerifier:
         inner_folds: int = 4,
         caps_s: Mapping[str, float] | None = None,
         use_state_features: bool = True,
-        threshold: float = 0.5,
+        threshold: float | str = "prior",
         random_state: int = 0,
         profile: str | None = None,
     ) -> None:
@@ -341,7 +343,8 @@ class SnapVerifier:
             "inner_folds": int(self.inner_folds),
             "caps_s": dict(self.caps_s) if self.caps_s else None,
             "use_state_features": bool(self.use_state_features),
-            "threshold": float(self.threshold),
+            "threshold": self.threshold if isinstance(self.threshold, str)
+            else float(self.threshold),
             "random_state": int(self.random_state),
             "profile": self.profile,
         }
@@ -412,6 +415,13 @@ class SnapVerifier:
         cols = self._columns()
         X = np.asarray(prefix[4], float)[:, cols]
         splits = _cv_splits(y, g, self.inner_folds, self.random_state)
+        if isinstance(self.threshold, str):
+            if self.threshold != "prior":
+                raise ValueError(f"threshold {self.threshold!r}: a number or 'prior'")
+            cut = float(np.mean(y))
+        else:
+            cut = float(self.threshold)
+        self.threshold_ = cut
         cands = self._candidates()
         report = []
         best = None
@@ -423,8 +433,7 @@ class SnapVerifier:
             calib = _platt(oof, y)
             p = _sigmoid(calib[0] * oof + calib[1])
             entry = {"candidate": cand.label, "brier": _brier(p, y),
-                     "balanced_accuracy": _balanced_accuracy((p >= self.threshold).astype(int),
-                                                             y)}
+                     "balanced_accuracy": _balanced_accuracy((p >= cut).astype(int), y)}
             report.append(entry)
             key = (entry["brier"], -entry["balanced_accuracy"])
             if best is None or key < best[0]:
@@ -475,7 +484,7 @@ class SnapVerifier:
     def predict(self, trials: Sequence) -> list[str]:
         """'success' or 'failure' per trial."""
         p = self.predict_proba(trials)[:, 1]
-        return ["success" if v >= self.threshold else "failure" for v in p]
+        return ["success" if v >= self.threshold_ else "failure" for v in p]
 
     def state_beliefs_features(self, prefix: Mapping[int, np.ndarray]) -> np.ndarray:
         """(n, 3) calibrated P(success) knowing the states up to Rotation, Snap, Mating."""
@@ -500,7 +509,7 @@ class SnapVerifier:
             if not reached[i + 2]:  # Snap (resp. Mating) never entered
                 return state
         for state, b in zip(VERIFIED_STATES, beliefs, strict=True):
-            if b < self.threshold:
+            if b < self.threshold_:
                 return state
         return "Mating"
 
@@ -516,7 +525,7 @@ class SnapVerifier:
         results = []
         for k, m in enumerate(mats):
             p = float(beliefs[k, 2])
-            success = p >= self.threshold
+            success = p >= self.threshold_
             reached = [bool(prefix[4][k, i] > 0.5) for i in i_reached]
             res = {
                 "trial": m.name,
@@ -556,6 +565,7 @@ class SnapVerifier:
             "selection": self.selection_,
             "scorer": self.scorer_,
             "calibration": self.calibration_,
+            "threshold": self.threshold_,
             "state_heads": self.state_heads_,
             "n_train": self.n_train_,
             "class_counts": self.class_counts_,
@@ -602,6 +612,7 @@ class SnapVerifier:
         model.selection_ = data["selection"]
         model.scorer_ = data["scorer"]
         model.calibration_ = list(data["calibration"])
+        model.threshold_ = float(data["threshold"])
         model.state_heads_ = dict(data["state_heads"])
         model.n_train_ = data["n_train"]
         model.class_counts_ = data["class_counts"]
