@@ -53,7 +53,25 @@ class SnapTemplate(Protocol):
     def male_boxes(self) -> list[Box]: ...
     def male_inertial(self) -> Inertial: ...
     def hook_sites(self) -> list[HookSite]: ...
+    def female_collision_boxes(self) -> list[Box]:
+        """The boxes anything can touch: nothing reaches below the seated hook tips while the
+        cover rests on the rim, so the floor, the wall below the pockets and the lower wall
+        are visual only (fewer child shapes = cheaper contact tests)."""
+        z_cut = (self.hinge_z_mm + self.hook.tip_z_m / MM) - 1.0
+        out = []
+        for b in self.female_boxes():
+            top = b.xyz[2] + b.size[2] / 2
+            bot = b.xyz[2] - b.size[2] / 2
+            if top <= z_cut * MM + 1e-12:
+                continue
+            if bot < z_cut * MM:
+                bot = z_cut * MM
+                b = Box((b.size[0], b.size[1], top - bot), (b.xyz[0], b.xyz[1], (top + bot) / 2))
+            out.append(b)
+        return out
+
     def female_boxes(self) -> list[Box]: ...
+    def female_collision_boxes(self) -> list[Box]: ...
     def seat_gap_tolerance_m(self) -> float: ...
 
 
@@ -198,6 +216,23 @@ class CoverTrayParams:
                         (ix, 0.0, 0.0, iy, 0.0, iz))
 
     # ---- female tray
+    def female_collision_boxes(self) -> list[Box]:
+        """The boxes anything can touch: nothing reaches below the seated hook tips while the
+        cover rests on the rim, so the floor, the wall below the pockets and the lower wall
+        are visual only (fewer child shapes = cheaper contact tests)."""
+        z_cut = (self.hinge_z_mm + self.hook.tip_z_m / MM) - 1.0
+        out = []
+        for b in self.female_boxes():
+            top = b.xyz[2] + b.size[2] / 2
+            bot = b.xyz[2] - b.size[2] / 2
+            if top <= z_cut * MM + 1e-12:
+                continue
+            if bot < z_cut * MM:
+                bot = z_cut * MM
+                b = Box((b.size[0], b.size[1], top - bot), (b.xyz[0], b.xyz[1], (top + bot) / 2))
+            out.append(b)
+        return out
+
     def female_boxes(self) -> list[Box]:
         y0, y1 = self.outer_y_mm
         zf = -self.tray_height_mm + self.floor_thickness_mm     # floor top
@@ -247,8 +282,11 @@ class CoverTrayParams:
 class HandMount:
     """The hand chain that carries the male part (snap-sim.md 9.5): a floating hand base
     (held at RARM_LINK5 by a constraint) -> wrist compliance along the tool axis (RARM_LINK5
-    +x; the spring is applied by the world) -> flange -> FIXED sensor joint -> `r_wrist_ft`
-    (sensor frame = RARM_LINK5 frame at rest) -> FIXED mount -> the part (frame M)."""
+    +x; the spring is applied by the world) -> flange (its frame is the sensor frame
+    r_wrist_ft, = RARM_LINK5 at rest) -> FIXED sensor joint at the mount pose -> the part
+    (frame M). PyBullet reports the sensor joint's reaction at the part frame; the world
+    moves it to the sensor point. Every extra link in this chain costs solver time on every
+    contact row, hence no separate sensor link."""
 
     base_mass_kg: float = 1.0
     flange_mass_kg: float = 0.3
@@ -260,7 +298,7 @@ class HandMount:
 HAND_BASE_LINK = "hand_base"
 WRIST_JOINT = "wrist_compliance"
 SENSOR_JOINT = "r_wrist_ft_joint"
-SENSOR_LINK = "r_wrist_ft"
+SENSOR_FRAME_LINK = "flange"
 PART_LINK = "male_part"
 TRAY_LINK = "tray"
 
@@ -275,22 +313,20 @@ def male_urdf_text(template: SnapTemplate, mount: HandMount = HandMount(),
     """The hand chain + male part + hooks as one floating-base URDF."""
     template.validate()
     h = template.hook
-    small = Inertial(1e-4, (0.0, 0.0, 0.0), (1e-8, 0.0, 0.0, 1e-8, 0.0, 1e-8))
     links = [
         Link(HAND_BASE_LINK, Inertial(mount.base_mass_kg, (0.0, 0.0, 0.0),
                                       (0.01, 0.0, 0.0, 0.01, 0.0, 0.01)),
              comment="held at RARM_LINK5 by the world's constraint"),
         Link("flange", Inertial(mount.flange_mass_kg, (0.0, 0.0, 0.0),
                                 (1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-4))),
-        Link(SENSOR_LINK, small, comment="wrist F/T sensor frame"),
     ]
     joints = [
         Joint(WRIST_JOINT, "prismatic", HAND_BASE_LINK, "flange", axis=(1.0, 0.0, 0.0),
               lower=-mount.wrist_travel_m, upper=mount.wrist_travel_m, velocity=1.0, effort=1e4,
               comment="wrist compliance along the tool axis (RARM_LINK5 +x)"),
-        Joint(SENSOR_JOINT, "fixed", "flange", SENSOR_LINK),
-        Joint("male_mount", "fixed", SENSOR_LINK, PART_LINK, mount.part_in_sensor[0],
-              mount.part_in_sensor[1]),
+        Joint(SENSOR_JOINT, "fixed", "flange", PART_LINK, mount.part_in_sensor[0],
+              mount.part_in_sensor[1],
+              comment="the F/T sensor joint; flange frame = r_wrist_ft (sensor frame)"),
     ]
     visuals = list(template.male_boxes())
     mesh = getattr(template, "visual_mesh", None)
@@ -313,9 +349,9 @@ def male_urdf_text(template: SnapTemplate, mount: HandMount = HandMount(),
 def female_urdf_text(template: SnapTemplate) -> str:
     """The female part as one static link whose frame is F."""
     template.validate()
-    boxes = template.female_boxes()
     link = Link(TRAY_LINK, Inertial(0.0097, (0.0, 0.0, -0.0096), (5e-6, 0, 0, 2.4e-6, 0, 7e-6)),
-                boxes, boxes, "green", comment="female part, frame F")
+                template.female_boxes(), template.female_collision_boxes(), "green",
+                comment="female part, frame F")
     header = ("Female snap part, generated by robots/parts.py "
               f"(template {type(template).__name__}); load with useFixedBase=True.")
     return robot_xml("female_part", [link], [], header)

@@ -69,9 +69,8 @@ class Recorder:
         self.frames.append(render(world, self.size, self.view))
         self.next_t = world.time_s + 1.0 / self.fps
 
-    def maybe_capture(self, world) -> None:
-        if world.time_s + 1e-9 >= self.next_t:
-            self.capture(world)
+    def due(self, world) -> bool:
+        return world.time_s + 1e-9 >= self.next_t
 
     def close(self) -> Path:
         frames = self.frames

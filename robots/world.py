@@ -12,8 +12,8 @@ velocity limits and joint ranges; the right wrist-roll link RARM_LINK5 follows t
 kinematics (Pinocchio on our URDF), and the hand chain is a separate floating body held at
 that pose by a moving JOINT_FIXED constraint, updated every physics step. A dynamic arm in
 the solve runs at 3-6x real time and biases the snap signature; this configuration
-reproduces the reference signature at the highest speed. The HIRO body is in the world for
-pictures only: its collisions are off and its joints are set from the kinematic state.
+reproduces the reference signature at the highest speed. The HIRO body enters the world only
+while a picture is rendered (collisions off, joints from the kinematic state).
 
 Hand chain (robots.parts.HandMount): hand base (= RARM_LINK5) -> wrist compliance along the
 tool axis (RARM_LINK5 +x; spring 20 kN/m, zeta 0.3, snap-sim.md 3.5: it stands for the arm's
@@ -80,6 +80,8 @@ class WorldConfig:
     joint_speed_scale: float = 1.0                 # x the URDF velocity limits
     q_init: Sequence[float] = field(default_factory=lambda: hiro.Q_INIT.copy())
     render_size: tuple[int, int] = (480, 360)
+    contact_breaking_threshold_m: float | None = None   # PyBullet default 0.02 m
+    table_collision: bool = True
 
     def validate(self) -> None:
         for name in ("physics_hz", "control_hz", "wrist_stiffness_N_per_m",
@@ -156,12 +158,16 @@ class SnapWorld:
         p.setGravity(0, 0, -9.81, physicsClientId=cid)
         p.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSolverIterations=c.solver_iterations,
                                     deterministicOverlappingPairs=1, physicsClientId=cid)
+        if c.contact_breaking_threshold_m is not None:
+            p.setPhysicsEngineParameter(contactBreakingThreshold=c.contact_breaking_threshold_m,
+                                        physicsClientId=cid)
         if c.gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
         # table (static box), its top at TABLE_TOP_Z
         fx, fy, _ = hiro.FEMALE_FRAME_IN_WAIST
         half = [0.20, 0.35, 0.02]
-        tcs = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        tcs = (p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+               if c.table_collision else -1)
         tvs = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.72, 0.58, 0.42, 1],
                                   physicsClientId=cid)
         self.table = p.createMultiBody(0, tcs, tvs, [fx + 0.05, fy + 0.1, hiro.TABLE_TOP_Z - 0.02],
@@ -171,16 +177,7 @@ class SnapWorld:
         # robot (visual only) and kinematic state
         self.q = np.asarray(c.q_init, dtype=float).copy()
         self._check_q(self.q, "q_init")
-        self.robot = p.loadURDF(str(self.robot_urdf), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True,
-                                flags=p.URDF_USE_MATERIAL_COLORS_FROM_MTL, physicsClientId=cid)
-        self._robot_joints = self._joint_index(self.robot, hiro.JOINT_NAMES)
-        for j in range(-1, p.getNumJoints(self.robot, physicsClientId=cid)):
-            p.setCollisionFilterGroupMask(self.robot, j, 0, 0, physicsClientId=cid)
-        for j in range(p.getNumJoints(self.robot, physicsClientId=cid)):
-            p.setJointMotorControl2(self.robot, j, p.VELOCITY_CONTROL, force=0,
-                                    physicsClientId=cid)
-        p.changeDynamics(self.robot, -1, mass=0, physicsClientId=cid)
-        self._sync_robot_body()
+        self.robot: int | None = None      # loaded only while rendering (see _load_robot_body)
         # hand chain at RARM_LINK5
         l5 = self._fk_l5(self.q)
         self.hand = p.loadURDF(str(self.files.male_urdf), list(l5.p), list(l5.quat()),
@@ -236,6 +233,11 @@ class SnapWorld:
         p.changeConstraint(self.con, maxForce=c.constraint_max_force_N, physicsClientId=cid)
         self._spring_joints = [self.wrist_joint] + self.hook_joints
         self._raw_period = np.zeros((self.n_sub, 6))
+        # PyBullet reports a joint's reaction moment about the child link's CoM (its inertial
+        # frame), in the child link's axes (measured: test_free_hanging_tool_reads_its_weight)
+        mount = Pose.from_xyz_rpy(*self.mount.part_in_sensor)
+        com_m = np.asarray(p.getDynamicsInfo(self.hand, self.part_link, physicsClientId=cid)[3])
+        self._R_sm, self._p_sm = mount.R, mount.apply(com_m)
         self._n_hooks = len(self.hook_joints)
         self._l5 = l5
         self.probe = GroundTruthProbe(self.parts, self.sites, self.hand, self.part_link,
@@ -297,9 +299,27 @@ class SnapWorld:
         M = pin.updateFramePlacement(self.model, self.data, fid)
         return Pose(M.rotation.copy(), M.translation.copy())
 
-    def _sync_robot_body(self) -> None:
+    def _load_robot_body(self) -> None:
+        """Put the HIRO body into the world for pictures: collisions off, joints set from the
+        kinematic state. It is kept out of the physics otherwise: a 15-DoF multibody costs
+        ~30 % of a step even when nothing touches it (snap-sim.md 9.0 measured 25 %)."""
+        cid = self.cid
+        if self.robot is None:
+            self.robot = p.loadURDF(str(self.robot_urdf), [0, 0, 0], [0, 0, 0, 1],
+                                    useFixedBase=True, physicsClientId=cid)
+            self._robot_joints = self._joint_index(self.robot, hiro.JOINT_NAMES)
+            for j in range(-1, p.getNumJoints(self.robot, physicsClientId=cid)):
+                p.setCollisionFilterGroupMask(self.robot, j, 0, 0, physicsClientId=cid)
+            for j in range(p.getNumJoints(self.robot, physicsClientId=cid)):
+                p.setJointMotorControl2(self.robot, j, p.VELOCITY_CONTROL, force=0,
+                                        physicsClientId=cid)
         p.resetJointStatesMultiDof(self.robot, self._robot_joints, [[v] for v in self.q],
-                                   physicsClientId=self.cid)
+                                   physicsClientId=cid)
+
+    def _unload_robot_body(self) -> None:
+        if self.robot is not None:
+            p.removeBody(self.robot, physicsClientId=self.cid)
+            self.robot = None
 
     # ------------------------------------------------------------------ stepping
     def _servo_target(self, q_target: Sequence[float] | None,
@@ -344,10 +364,20 @@ class SnapWorld:
         zeros = [0.0] * nh
         ones = [1.0] * nh
         maxf = self.config.constraint_max_force_N
+        # forward kinematics once per control period; the 1 kHz poses in between are
+        # interpolated (position linear, quaternion nlerp). Joint motion is linear within the
+        # period, so the error is ~r dtheta^2 / 8: 3e-9 m at 0.05 rad/s, 3e-5 m at full speed.
+        a = self._l5
+        b = self._fk_l5(q1) if not np.array_equal(q0, q1) else a
+        qa, qb = np.asarray(a.quat()), np.asarray(b.quat())
+        if qa @ qb < 0:
+            qb = -qb
         for i in range(1, self.n_sub + 1):
-            pose = self._fk_l5(q0 + (q1 - q0) * (i / self.n_sub))
-            p.changeConstraint(self.con, jointChildPivot=list(pose.p),
-                               jointChildFrameOrientation=list(pose.quat()), maxForce=maxf,
+            s = i / self.n_sub
+            qi = qa + (qb - qa) * s
+            qi /= np.linalg.norm(qi)
+            p.changeConstraint(self.con, jointChildPivot=(a.p + (b.p - a.p) * s).tolist(),
+                               jointChildFrameOrientation=qi.tolist(), maxForce=maxf,
                                physicsClientId=cid)
             st = p.getJointStates(hand, self._spring_joints, physicsClientId=cid)
             p.setJointMotorControl2(hand, self.wrist_joint, p.TORQUE_CONTROL,
@@ -358,10 +388,15 @@ class SnapWorld:
                                         physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
             rows[i - 1] = p.getJointState(hand, self.sensor_joint, physicsClientId=cid)[2]
-        self._l5 = pose
-        # PyBullet reports the reaction with the opposite sign of pivot.md 4.3 (calibrated in
-        # tests/robots/test_world.py::test_free_hanging_tool_reads_its_weight)
-        rows *= -1.0
+        self._l5 = b
+        # PyBullet reports the reaction about the part's CoM, in M axes, with the opposite sign
+        # of pivot.md 4.3 (calibrated in test_world.py::test_free_hanging_tool_reads_its_weight);
+        # move it to the sensor point, in sensor axes: f_S = R f_M, m_S = R m_M + p x f_S
+        R, pv = self._R_sm, self._p_sm
+        f = rows[:, :3] @ (-R.T)
+        m = rows[:, 3:] @ (-R.T) + np.cross(pv, f)
+        rows[:, :3] = f
+        rows[:, 3:] = m
         return rows.mean(axis=0)
 
     def step(self, q_target_rad: Sequence[float] | None = None, *,
@@ -383,9 +418,10 @@ class SnapWorld:
         self.time_s += self.control_period_s
         self.steps += 1
         self._gt = None
-        if self._recorder is not None:
-            self._sync_robot_body()
-            self._recorder.maybe_capture(self)
+        if self._recorder is not None and self._recorder.due(self):
+            self._load_robot_body()
+            self._recorder.capture(self)
+            self._unload_robot_body()
 
     # ------------------------------------------------------------------ readings
     def joint_positions(self) -> np.ndarray:
@@ -439,8 +475,12 @@ class SnapWorld:
                  view: str = "side") -> Path:
         """Write a PNG of the scene (software TinyRenderer; no display needed)."""
         from robots.pictures import render, write_png
-        self._sync_robot_body()
-        return write_png(path, render(self, size or self.config.render_size, view))
+        self._load_robot_body()
+        try:
+            image = render(self, size or self.config.render_size, view)
+        finally:
+            self._unload_robot_body()
+        return write_png(path, image)
 
     def start_recording(self, path: str | Path, fps: float = 20.0,
                         size: tuple[int, int] | None = None, view: str = "side") -> None:
@@ -448,8 +488,9 @@ class SnapWorld:
         `stop_recording()`."""
         from robots.pictures import Recorder
         self._recorder = Recorder(Path(path), fps, size or self.config.render_size, view)
-        self._sync_robot_body()
+        self._load_robot_body()
         self._recorder.capture(self)
+        self._unload_robot_body()
 
     def stop_recording(self) -> Path | None:
         rec, self._recorder = self._recorder, None
