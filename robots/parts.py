@@ -53,23 +53,6 @@ class SnapTemplate(Protocol):
     def male_boxes(self) -> list[Box]: ...
     def male_inertial(self) -> Inertial: ...
     def hook_sites(self) -> list[HookSite]: ...
-    def female_collision_boxes(self) -> list[Box]:
-        """The boxes anything can touch: nothing reaches below the seated hook tips while the
-        cover rests on the rim, so the floor, the wall below the pockets and the lower wall
-        are visual only (fewer child shapes = cheaper contact tests)."""
-        z_cut = (self.hinge_z_mm + self.hook.tip_z_m / MM) - 1.0
-        out = []
-        for b in self.female_boxes():
-            top = b.xyz[2] + b.size[2] / 2
-            bot = b.xyz[2] - b.size[2] / 2
-            if top <= z_cut * MM + 1e-12:
-                continue
-            if bot < z_cut * MM:
-                bot = z_cut * MM
-                b = Box((b.size[0], b.size[1], top - bot), (b.xyz[0], b.xyz[1], (top + bot) / 2))
-            out.append(b)
-        return out
-
     def female_boxes(self) -> list[Box]: ...
     def female_collision_boxes(self) -> list[Box]: ...
     def seat_gap_tolerance_m(self) -> float: ...
