@@ -177,8 +177,11 @@ class PRCBHT:
 
     def _settings(self) -> PRCBHTSettings:
         base = get_settings(self.profile)
+        kw = dict(self.overrides)
+        if kw.get("key_table") is not None and "ct_running_max" not in kw:
+            kw["ct_running_max"] = kw["key_table"] == "code"  # the CT rule goes with its table
         try:
-            return base.with_overrides(**self.overrides)
+            return base.with_overrides(**kw)
         except TypeError as exc:
             raise ValueError(f"unknown pRCBHT setting: {exc}") from None
 
