@@ -189,7 +189,7 @@ def pair_primitives(prims: np.ndarray, params: CompositionParams) -> np.ndarray:
 
 
 def _is_zero(row: list[float]) -> bool:
-    return not any(v != 0.0 for v in row)
+    return not any(row)  # C-speed; same truth as v != 0.0 for every float (NaN, -0.0)
 
 
 def _delete_empty(rows: list[list[float]]) -> list[list[float]]:
