@@ -208,41 +208,23 @@ def rsq_octave(t: np.ndarray, y: np.ndarray, params: PrimitiveParams,
 
 
 def _decide(ss_total, ss_resid, params: PrimitiveParams):
-    """0 = grow, 1 = cut, 2 = too close to a threshold to tell: recompute exactly."""
+    """0 = grow, 1 = cut, 2 = too close to a threshold to tell: recompute exactly.
+
+    The original grows iff SStotal < floor, or SSresid < floor, or SSresid/SStotal < 1 - thr;
+    a floor only matters when the ratio is near its threshold, so tiny ratios (whose relative
+    error can be large) decide "grow" whatever their floors."""
     lo, hi = 1.0 - _AMBIGUITY, 1.0 + _AMBIGUITY
     ft, fr = params.ss_total_floor, params.ss_resid_floor
     ratio_max = 1.0 - params.fit_threshold  # grow iff SSr/SSt < this
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = ss_resid / ss_total
     dec = np.full(np.shape(ss_total), 2, dtype=np.int8)
-    grow = (ss_total < ft * lo) | ((ss_total >= ft * hi) & (ss_resid < fr * lo))
-    both = (ss_total >= ft * hi) & (ss_resid >= fr * hi)
-    grow |= both & (ratio < ratio_max * lo)
-    cut = both & (ratio > ratio_max * hi)
+    big = ss_total >= ft * hi
+    grow = (ss_total < ft * lo) | (big & ((ratio < ratio_max * lo) | (ss_resid < fr * lo)))
+    cut = big & (ss_resid >= fr * hi) & (ratio > ratio_max * hi)
     dec[grow] = 0
     dec[cut] = 1
     return dec
-
-
-def _decide_scalar(ss_total: float, ss_resid: float, params: PrimitiveParams) -> int:
-    """:func:`_decide` for one window."""
-    lo, hi = 1.0 - _AMBIGUITY, 1.0 + _AMBIGUITY
-    ft, fr = params.ss_total_floor, params.ss_resid_floor
-    if ss_total < ft * lo:
-        return 0
-    if ss_total < ft * hi:
-        return 2
-    if ss_resid < fr * lo:
-        return 0
-    if ss_resid < fr * hi:
-        return 2
-    ratio = ss_resid / ss_total
-    ratio_max = 1.0 - params.fit_threshold
-    if ratio < ratio_max * lo:
-        return 0
-    if ratio > ratio_max * hi:
-        return 1
-    return 2
 
 
 @dataclass
@@ -252,7 +234,6 @@ class _Windows:
     decision: np.ndarray  # (naxes, nb, K) int8
     slope: np.ndarray  # (naxes, nb, K)
     icpt: np.ndarray
-    block_stats: tuple  # per-block (n, mt, my, Mtt, Mty, Myy) arrays for extension
 
 
 def _block_stats(t: np.ndarray, y: np.ndarray, w: int, nb: int):
@@ -277,7 +258,7 @@ def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams) -> _Win
     slope = np.full(shape, np.nan)
     icpt = np.full(shape, np.nan)
     if nb == 0:
-        return _Windows(decision, slope, icpt, ())
+        return _Windows(decision, slope, icpt)
     bs = _block_stats(t, y, w, nb)
     _, bmt, bmy, bmtt, bmty, bmyy = bs
     starts = np.arange(nb) * w
@@ -307,7 +288,7 @@ def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams) -> _Win
         decision[:, :m, k - 1] = _decide(cmyy, ss_resid, params)
         slope[:, :m, k - 1] = b1
         icpt[:, :m, k - 1] = cmy - b1 * cmt
-    return _Windows(decision, slope, icpt, bs)
+    return _Windows(decision, slope, icpt)
 
 
 # --------------------------------------------------------------------------------------------
@@ -323,31 +304,38 @@ def _segment_one(t, y, axis, table: _Windows, params: PrimitiveParams, exact: bo
     last = n - 1
     dec_tab = table.decision[axis]
     kmax = dec_tab.shape[1] if dec_tab.ndim == 2 else 0
-    ext: dict[int, list] = {}  # start block -> [k, n, mt, my, Mtt, Mty, Myy] beyond kmax
+    ext: dict[int, tuple] = {}  # start block -> (first k, decisions, slopes, intercepts)
 
     def extended(a: int, k: int) -> tuple[int, float, float]:
-        """Decision and closed-form fit of a window longer than the vectorised table."""
-        _, bmt, bmy, bmtt, bmty, bmyy = table.block_stats
-        st = ext.get(a)
-        if st is None:
+        """Decision and closed-form fit of a window longer than the vectorised table: the
+        windows of start block ``a`` are evaluated a chunk at a time from sums of the samples
+        relative to the window's first sample (bounded cancellation, see _decide)."""
+        chunk = ext.get(a)
+        if chunk is None or k >= chunk[0] + len(chunk[1]):
+            k0 = kmax + 1 if chunk is None else chunk[0] + len(chunk[1])
+            k1 = max(k0 + 2 * kmax, 2 * k)
             s0 = a * w
-            st = [0, 1.0, float(t[s0]), float(y[s0]), 0.0, 0.0, 0.0]
-        while st[0] < k:
-            j = a + st[0]
-            nA, nB = st[1], float(w)
-            ntot = nA + nB
-            d_t = float(bmt[j]) - st[2]
-            d_y = float(bmy[axis, j]) - st[3]
-            f = nA * nB / ntot
-            st = [st[0] + 1, ntot, st[2] + d_t * (nB / ntot), st[3] + d_y * (nB / ntot),
-                  st[4] + float(bmtt[j]) + d_t * d_t * f,
-                  st[5] + float(bmty[axis, j]) + d_t * d_y * f,
-                  st[6] + float(bmyy[axis, j]) + d_y * d_y * f]
-        ext[a] = st
-        b1 = st[5] / st[4]
-        ss_resid = max(st[6] - b1 * st[5], 0.0)
-        d = _decide_scalar(st[6], ss_resid, params)
-        return d, b1, st[3] - b1 * st[2]
+            e_max = min(w * (a + k1), last)
+            tt = t[s0:e_max + 1] - t[s0]
+            yy = y[s0:e_max + 1] - y[s0]
+            ks = np.arange(k0, (e_max - s0) // w + 1)
+            if ks.size == 0:
+                ks = np.array([k])
+            idx = w * ks
+            cnt = idx + 1.0
+            st = np.cumsum(tt)[idx]
+            sy = np.cumsum(yy)[idx]
+            stt = np.cumsum(tt * tt)[idx] - st * st / cnt
+            sty = np.cumsum(tt * yy)[idx] - st * sy / cnt
+            syy = np.cumsum(yy * yy)[idx] - sy * sy / cnt
+            b1 = sty / stt
+            ss_resid = np.maximum(syy - b1 * sty, 0.0)
+            dec = _decide(np.maximum(syy, 0.0), ss_resid, params)
+            b0 = (sy / cnt + float(y[s0])) - b1 * (st / cnt + float(t[s0]))
+            chunk = (int(ks[0]), dec.tolist(), b1.tolist(), b0.tolist())
+            ext[a] = chunk
+        i = k - chunk[0]
+        return chunk[1][i], chunk[2][i], chunk[3][i]
 
     def fit(s: int, e: int, a: int, k: int) -> tuple[float, float]:
         if exact:
