@@ -184,3 +184,18 @@ def test_no_trial_and_unknown_profile(tmp_path, capsys):
     assert main(["analyze", str(trial), "--profile", "nope", "--out", str(tmp_path / "o")]) == 2
     assert "rcbht-2016" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_left_arm_files_get_the_L_suffix(tmp_path):
+    trial = copy_inputs(SIME, tmp_path / SIME.name)
+    shutil.copy(trial / "R_Torques.dat", trial / "L_Torques.dat")
+    assert main(["analyze", str(trial), "--out", str(tmp_path / "L"), "--arm", "L"]) == 0
+    assert main(["analyze", str(trial), "--out", str(tmp_path / "R")]) == 0
+    left, right = tmp_path / "L" / SIME.name, tmp_path / "R" / SIME.name
+    for axis in AXES:
+        assert (left / "llBehaviors" / f"llBehaviors_{axis}_L.txt").read_text() == (
+            right / "llBehaviors" / f"llBehaviors_{axis}.txt").read_text()
+        assert (left / "Segments" / f"Segement_{axis}_L.txt").is_file()
+    # the left arm uses the right arm's state file (E-34), so the HLB is the same
+    assert (left / "hlBehaviors" / "hlBehaviors_L.txt").read_text() == (
+        right / "hlBehaviors" / "hlBehaviors.txt").read_text()
