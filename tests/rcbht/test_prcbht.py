@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -191,3 +192,40 @@ def test_paper_thresholds_from_shipped_tables(shared_data):
                    window=100).fit(trials)
     for s in STATES:
         assert abs(model.thresholds_[s] - PAPER_THRESHOLDS[s]) <= 0.05, model.thresholds_
+
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "authors"
+
+
+def test_verify_without_model_uses_the_bundled_model(capsys):
+    """``rcbht verify`` (no --model) on the shipped fixture trials, LLBs from our taxonomy."""
+    from rcbht.cli import main
+    from rcbht.prcbht_cli import bundled_model_path
+
+    assert bundled_model_path().is_file()
+    bundled = PRCBHT.load(bundled_model_path())
+    assert bundled.settings_.tables == "shipped" and bundled.training_["n_successes"] == 7
+    assert main(["verify", str(FIXTURES), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {v["trial"] for v in out} == {p.name for p in FIXTURES.iterdir() if p.is_dir()}
+    by_name = {v["trial"]: v for v in out}
+    # the SIME failure stops before Snap: explicit unreached states, failure
+    sime = by_name["SIME__XX+x0.0008-y0.006+r0.1443"]
+    assert sime["verdict"] == "failure"
+    assert sime["beliefs"]["Mating"]["status"] == "unreached"
+    for v in out:
+        assert v["verdict"] in ("success", "failure")
+        assert v["failed_state"] in (None, "Rotation", "Snap", "Mating")
+        assert (v["verdict"] == "success") == (v["failed_state"] is None)
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_paper_thresholds_through_our_taxonomy(shared_data):
+    """The same thresholds with the LLBs of rcbht.taxonomy.analyze instead of the oracle's."""
+    paths = first_sims_successes(shared_data)
+    ours = PRCBHT("shipped-2012").fit([str(p) for p in paths])
+    oracle = PRCBHT("shipped-2012", llb_source="octave").fit(paths)
+    for s in STATES:
+        assert ours.thresholds_[s] == pytest.approx(oracle.thresholds_[s], abs=1e-9)
+        assert abs(ours.thresholds_[s] - PAPER_THRESHOLDS[s]) <= 0.05
