@@ -370,9 +370,15 @@ def low_level_behaviours(motcomps: np.ndarray, params: BehaviourParams) -> LLBSt
     """The whole LLB layer for one axis: composition then ``refinement_cycles`` refinements."""
     stages = LLBStages(pass0=compose(motcomps, params))
     current = stages.pass0
-    for _ in range(params.refinement_cycles):
-        current = refine(current, params)
-        stages.passes.append(current)
+    for k in range(params.refinement_cycles):
+        refined = refine(current, params)
+        stages.passes.append(refined)
+        if np.array_equal(refined, current):
+            # a fixed point: refinement is a pure function of the matrix, so every further
+            # call returns it unchanged (saves most of the 5 calls)
+            stages.passes.extend([refined] * (params.refinement_cycles - k - 1))
+            break
+        current = refined
     return stages
 
 
