@@ -146,12 +146,15 @@ def run_paper(transition: np.ndarray, prior: np.ndarray, mean: np.ndarray, var: 
     block = np.zeros((n_axes * n, n_axes * n))
     for a in range(n_axes):
         block[a * n:(a + 1) * n, a * n:(a + 1) * n] = transition[a]
+    bel0 = normalize(prior)[0].reshape(-1)
+    fast = _run_paper_fast(block, lik, bel0, belief_floor, n_axes, n)
+    if fast is not None:
+        return fast, np.ones((k_steps, n_axes), dtype=bool)
     out = np.empty((k_steps, n_axes, n))
     valid = np.ones((k_steps, n_axes), dtype=bool)
-    bel = normalize(prior)[0].reshape(-1)
+    bel = bel0
     for k in range(k_steps):
-        # predict() and update() inlined for speed; normalising the prediction first is not
-        # needed (the correction normalises), except for the fallback below.
+        # Careful path (some evidence is zero everywhere on an axis): fall back per axis.
         post = (block @ bel) * lik[k]
         post2 = post.reshape(n_axes, n)
         total = post2.sum(axis=1, keepdims=True)
@@ -167,3 +170,25 @@ def run_paper(transition: np.ndarray, prior: np.ndarray, mean: np.ndarray, var: 
         out[k] = cur
         bel = cur.reshape(-1)
     return out, valid
+
+
+def _run_paper_fast(block: np.ndarray, lik: np.ndarray, bel0: np.ndarray, belief_floor: float,
+                    n_axes: int, n: int) -> np.ndarray | None:
+    """The recursion with five array operations per sample (prediction, likelihood, per-axis
+    totals via a block-ones matrix, division, floor). Returns None if any axis ever had zero
+    total evidence (then the careful loop handles the fallback)."""
+    k_steps = lik.shape[0]
+    ones = np.kron(np.eye(n_axes), np.ones((n, n)))
+    out = np.empty((k_steps, n_axes * n))
+    bel = bel0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k in range(k_steps):
+            post = (block @ bel) * lik[k]
+            row = out[k]
+            np.divide(post, ones @ post, out=row)
+            if belief_floor > 0.0:
+                np.maximum(row, belief_floor, out=row)
+            bel = row
+    if not np.isfinite(out).all():
+        return None
+    return out.reshape(k_steps, n_axes, n)
