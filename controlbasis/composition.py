@@ -16,7 +16,7 @@ from typing import Literal
 import numpy as np
 
 from controlbasis.controller import ControlCommand, Controller
-from controlbasis.linalg import all_finite, row_basis
+from controlbasis.linalg import row_basis
 
 __all__ = ["Compound", "subject_to", "nullspace_projector"]
 
@@ -64,9 +64,7 @@ class Compound:
         # N = I - B^T B with B orthonormal rows: applied without forming N
         B = dom.task_basis if self.mode == "task" else dom.update_rows
         projected = sub.dq - B.T @ (B @ sub.dq) if B.shape[0] else sub.dq
-        dq = dom.dq + projected
-        if not all_finite(dq):  # defensive: members never emit NaN
-            dq, projected = dom.dq.copy(), np.zeros_like(dom.dq)
+        dq = dom.dq + projected  # finite: members never emit NaN
         levels = dom.levels + [(A, A @ dq) for A, _ in sub.levels]
         states = {**dom.states, **sub.states}
         return ControlCommand(

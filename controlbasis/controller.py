@@ -203,13 +203,12 @@ class Controller:
         else:
             T_WA = self.model.data.oMf[self._ref_frame_id]
             reference = potential.reference_in_world(self._reference, T_WA)
-        pv = potential.evaluate(measurement, reference)
-        J = potential.jacobian(self.sensor, measurement, reference)
+        pv, J = potential.evaluate_with_jacobian(self.sensor, measurement, reference)
         if self._columns is not None:
             J = J[:, self._columns]
         if self._masked:
             J = J * self.mask
-        if not (math.isfinite(pv.value) and all_finite(J)):
+        if not math.isfinite(pv.value):  # J is finite whenever q is (checked by the sensor)
             self._previous_value = None
             return self._idle(State.UNDEFINED)
         step = self.gain * pv.gradient
@@ -224,14 +223,12 @@ class Controller:
         if not all_finite(dq):
             dq = np.zeros(self.effector.size)
         state = self._state(pv.value, dt)
-        norm = math.sqrt(float(dq @ dq))
-        update_rows = (dq / norm)[None, :] if norm > 1e-300 else np.zeros((0, dq.size))
         return ControlCommand(
             dq=dq,
             state=state,
             states={self.name: state},
             task_rows=J,
-            update_rows=update_rows,
+            update_rows=lambda: _unit_row(dq),
             levels=[(J, J @ dq)],
             value=pv.value,
             error=pv.error,
@@ -263,6 +260,12 @@ class Controller:
 
     def __repr__(self) -> str:
         return f"Controller({self.name!r}, mapping={self.mapping!r})"
+
+
+def _unit_row(dq: np.ndarray) -> np.ndarray:
+    """dq / |dq| as a 1-row matrix (no rows if dq is 0): the gradient-mode update basis."""
+    norm = math.sqrt(float(dq @ dq))
+    return (dq / norm)[None, :] if norm > 1e-300 else np.zeros((0, dq.size))
 
 
 def pose_reference(position: ArrayLike, rotation: ArrayLike | None = None) -> pin.SE3:

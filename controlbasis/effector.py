@@ -47,6 +47,7 @@ class Effector:
         self._q_has_position = np.array([i is not None for i in q_idx])
         self.q_indices = np.array([-1 if i is None else i for i in q_idx], dtype=int)
         self._all_positions = bool(self._q_has_position.all())
+        self._additive = self._all_positions and model.nq == model.nv
         self.size = len(names)
 
         lo = np.full(self.size, -np.inf)
@@ -105,12 +106,12 @@ class Effector:
 
     def apply(self, q: ArrayLike, dq: ArrayLike, dt: float) -> np.ndarray:
         """q advanced by the effector velocity `dq` for `dt` s; other joints unchanged."""
-        v = np.zeros(self.model.nv)
-        v[self.v_indices] = dq
-        if self._q_has_position.all() and self.model.nq == self.model.nv:
+        if self._additive:
             q_next = np.array(q, dtype=float)
             q_next[self.q_indices] += np.asarray(dq) * dt
             return q_next
+        v = np.zeros(self.model.nv)
+        v[self.v_indices] = dq
         return self.model.integrate(q, v, dt)
 
     def __repr__(self) -> str:

@@ -93,6 +93,12 @@ class Potential(ABC):
         g = self.stiffness * e
         return PotentialValue(value=0.5 * float(e @ g), error=e, gradient=g)
 
+    def evaluate_with_jacobian(
+        self, sensor: object, measurement: object, reference: object
+    ) -> tuple[PotentialValue, np.ndarray]:
+        """`evaluate` and `jacobian` together (potentials override it to share work)."""
+        return self.evaluate(measurement, reference), self.jacobian(sensor, measurement, reference)
+
     def is_finite(self, sensor: object, measurement: object) -> bool:
         """Whether the measurement is defined; kinematic values are iff q was finite."""
         return sensor.model.q_finite
@@ -156,14 +162,16 @@ class PosePotential(Potential):
 
     def check_reference(self, reference):
         if isinstance(reference, pin.SE3):
-            H = reference.homogeneous
+            R, p = reference.rotation, reference.translation
         else:
             H = np.asarray(reference, dtype=float)
             if H.shape != (4, 4):
                 raise ValueError(f"reference (pose): expected SE3 or 4x4, got shape {H.shape}")
-        as_rotation(H[:3, :3], "reference (pose rotation)")
-        as_finite_vector(H[:3, 3], 3, "reference (pose translation, m)")
-        return pin.SE3(H[:3, :3].copy(), H[:3, 3].copy())
+            R, p = H[:3, :3].copy(), H[:3, 3].copy()
+        as_rotation(R, "reference (pose rotation)", copy=False)
+        if not all_finite(p):
+            raise ValueError(f"reference (pose translation, m): values must be finite, got {p}")
+        return pin.SE3(R, p)
 
     def reference_in_world(self, reference, T_WA):
         return reference if T_WA is None else T_WA * reference
@@ -178,10 +186,18 @@ class PosePotential(Potential):
         return e
 
     def jacobian(self, sensor: FrameSensor, measurement, reference):
-        J = sensor.jacobian()  # a fresh array from Pinocchio: safe to modify
+        return self.evaluate_with_jacobian(sensor, measurement, reference)[1]
+
+    def evaluate_with_jacobian(self, sensor, measurement, reference):
         R = measurement.rotation
-        J[3:] = pin.Jlog3(reference.rotation.T @ R) @ (R.T @ J[3:])
-        return J
+        R_err = reference.rotation.T @ R
+        e = np.empty(6)
+        e[:3] = measurement.translation - reference.translation
+        e[3:] = pin.log3(R_err)
+        g = self.stiffness * e
+        J = sensor.jacobian()  # a fresh array from Pinocchio: safe to modify
+        J[3:] = pin.Jlog3(R_err) @ (R.T @ J[3:])
+        return PotentialValue(0.5 * float(e @ g), e, g), J
 
 
 # ------------------------------------------------------------------------ wrench

@@ -14,6 +14,7 @@ and a zero command (hold position).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -24,6 +25,7 @@ import scipy.sparse as sp
 from controlbasis.composition import Compound
 from controlbasis.controller import ControlCommand, Controller, State
 from controlbasis.effector import Effector
+from controlbasis.linalg import all_finite
 from controlbasis.validation import as_vector
 
 __all__ = ["QPResolver", "StepResult", "StepStatus"]
@@ -119,6 +121,7 @@ class QPResolver:
         self._csc_cols = cols.T[keep.T]
         self._osqp = None
         self._eye = np.eye(n)
+        self._inv_dt = 1.0 / self.dt
         self._daqp_sense = np.zeros(n, dtype=np.int32)
         self._daqp_A = np.zeros((0, n))
 
@@ -140,8 +143,8 @@ class QPResolver:
         eff = self.effector
         pos = eff.positions(q)
         vmax = eff.velocity_limit
-        lo = np.maximum(-vmax, (eff.position_lower - pos) / self.dt)
-        hi = np.minimum(vmax, (eff.position_upper - pos) / self.dt)
+        lo = np.maximum(-vmax, (eff.position_lower - pos) * self._inv_dt)
+        hi = np.minimum(vmax, (eff.position_upper - pos) * self._inv_dt)
         note = ""
         bad = lo > hi
         if bad.any():
@@ -158,14 +161,14 @@ class QPResolver:
         """Resolve an already evaluated `command` at configuration `q`."""
         n = self._n
         dq_cmd = command.dq
-        if dq_cmd.shape != (n,) or not np.isfinite(dq_cmd).all():
+        if dq_cmd.shape != (n,) or not all_finite(dq_cmd):
             reason = "command is not a finite vector"
             return self._fail(q, command, StepStatus.INVALID_COMMAND, reason)
         lo, hi, note = self.bounds(q)
         if self.skip_feasible and (dq_cmd >= lo).all() and (dq_cmd <= hi).all():
             return self._ok(q, command, dq_cmd.copy(), note, solved=False)
         P, c = self._objective(command)
-        if not (np.isfinite(P).all() and np.isfinite(c).all()):
+        if not math.isfinite(float(P.sum()) + float(c.sum())):
             return self._fail(q, command, StepStatus.INVALID_COMMAND, "non-finite QP objective")
         try:
             x, status = self._solve_qp(P, c, lo, hi)
@@ -237,19 +240,33 @@ class QPResolver:
                 verbose=False, polishing=False, warm_starting=True,
                 eps_abs=self.eps, eps_rel=self.eps, max_iter=4000, check_termination=10,
             )
+            # osqp >= 1.0 wraps its C solver in `_solver`; calling it directly skips the
+            # wrapper's per-call bookkeeping (a SimpleNamespace of all info fields per solve)
+            self._osqp_ext = getattr(self._osqp, "_solver", None)
+            if not all(hasattr(self._osqp_ext, a) for a in ("update_data_vec", "solve", "info")):
+                self._osqp_ext = None
+        ext = self._osqp_ext
+        if ext is not None:
+            ext.update_data_vec(q=c, l=lo, u=hi)
+            ext.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
+            ext.solve()
+            info = ext.info
+            x = ext.solution.x
         else:
             self._osqp.update(Px=Px, q=c, l=lo, u=hi)
-        res = self._osqp.solve(raise_error=False)
-        status = str(res.info.status)
-        if res.info.status_val not in (1, 2) or res.x is None or not np.isfinite(res.x).all():
+            res = self._osqp.solve(raise_error=False)
+            info, x = res.info, res.x
+        self.last_solver_info = info
+        if info.status_val not in (1, 2) or x is None or not all_finite(np.asarray(x)):
             self._osqp = None  # rebuild next time from a clean state
-            return None, status
-        return np.asarray(res.x), status
+            return None, str(info.status)
+        return np.array(x, dtype=float), "solved"
 
     def _ok(self, q, command, dq, note, solved):
-        delta = dq * self.dt
-        q_next = self.effector.apply(q, dq, self.dt)
-        return StepResult(True, StepStatus.OK, note, dq, delta, q_next, command, solved)
+        dt = self.dt
+        return StepResult(
+            True, StepStatus.OK, note, dq, dq * dt, self.effector.apply(q, dq, dt), command, solved
+        )
 
     def _fail(self, q, command, status, reason):
         n = self._n
@@ -261,20 +278,21 @@ def _is_vec(q, n) -> bool:
     return isinstance(q, np.ndarray) and q.shape == (n,) and q.dtype == float
 
 
-def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-6):
+def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-5):
     """Strict-priority solution on the active set guessed from the weighted QP's solution.
 
     Joints at a bound in `x` stay there; the free joints solve the levels in order, each in
     the nullspace of the ones before (exact task priority), the last level being dq_cmd.
     Returns None when the result leaves the bounds (then the weighted solution is used).
     """
-    at_lo = x <= lo + tol * (1 + np.abs(lo))
-    at_hi = ~at_lo & (x >= hi - tol * (1 + np.abs(hi)))
+    at_lo = x <= lo + tol
+    at_hi = x >= hi - tol
     fixed = at_lo | at_hi
     if not fixed.any():
         # no bound active: the optimum is the unconstrained one, where every level is exact
         feasible = (dq_cmd >= lo - 1e-9).all() and (dq_cmd <= hi + 1e-9).all()
-        return dq_cmd.copy() if feasible else None
+        return dq_cmd if feasible else None
+    at_hi &= ~at_lo
     z = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
     free = ~fixed
     nf = int(free.sum())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -25,16 +27,16 @@ def as_finite_vector(value: ArrayLike, size: int, field: str) -> np.ndarray:
     return arr
 
 
-def as_rotation(value: ArrayLike, field: str) -> np.ndarray:
+def as_rotation(value: ArrayLike, field: str, copy: bool = True) -> np.ndarray:
     """A 3x3 rotation matrix (orthonormal, det +1 within 1e-6), else ValueError."""
     arr = np.asarray(value, dtype=float)
     if arr.shape != (3, 3):
         raise ValueError(f"{field}: expected a 3x3 rotation matrix, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not math.isfinite(float(arr.sum())):
         raise ValueError(f"{field}: rotation must be finite")
     if np.abs(arr.T @ arr - _I3).max() > 1e-6 or _det3(arr) < 0:
         raise ValueError(f"{field}: matrix is not a rotation (R^T R != I or det < 0)")
-    return arr.copy()
+    return arr.copy() if copy else arr
 
 
 _I3 = np.eye(3)
