@@ -170,6 +170,9 @@ def add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model-type", choices=("prcbht", "verifier"), default="prcbht",
                    help="prcbht (default, this issue's model) or verifier (SnapVerifier, "
                    "rcbht.verifier_cli)")
+    from rcbht.verifier_cli import add_verifier_train_options
+
+    add_verifier_train_options(p)
     _add_setting_options(p)
     _add_source_option(p)
     p.set_defaults(func=cmd_train)

@@ -93,6 +93,16 @@ def _matrices(dirs: list[Path], profile: str | None, desc: str):
     return mats, skipped
 
 
+def add_verifier_train_options(p: argparse.ArgumentParser) -> None:
+    """Options of ``rcbht train --model-type verifier``."""
+    p.add_argument("--verifier-model", default="auto",
+                   choices=("auto", "logistic_regression", "gradient_boosting"),
+                   help="(verifier) model family; auto = chosen by grouped inner CV")
+    p.add_argument("--no-state-features", action="store_true",
+                   help="(verifier) drop the state-file feature group (leak control)")
+    p.add_argument("--seed", type=int, default=0, help="(verifier) random seed (folds, trees)")
+
+
 def cmd_train_verifier(args: argparse.Namespace) -> int:
     """``rcbht train --model-type verifier TRIAL_DIR... [--labels CSV] --out MODEL.json``."""
     from rcbht.evaluation import EvaluationError, discover_manifests, read_labels
@@ -116,9 +126,9 @@ def cmd_train_verifier(args: argparse.Namespace) -> int:
     for d, why in skipped:
         print(f"rcbht train: skipped unreadable trial {d}: {why}", file=sys.stderr)
     groups = _groups_for(dirs)
-    model = SnapVerifier(model_type=args.verifier_model,
-                         use_state_features=not args.no_state_features,
-                         random_state=args.seed)
+    model = SnapVerifier(model_type=getattr(args, "verifier_model", "auto"),
+                         use_state_features=not getattr(args, "no_state_features", False),
+                         random_state=getattr(args, "seed", 0))
     try:
         model.fit([mats[i] for i in keep],
                   ["success" if labels[dirs[i].name].success else "failure" for i in keep],
