@@ -142,7 +142,7 @@ _REJECTED_CLASS = {_POS: MC_I, _NEG: MC_D, _CONST: MC_K}
 
 def pair_primitives(prims: np.ndarray, params: CompositionParams) -> np.ndarray:
     """Pairing pass (spec §4.1-§4.5): primitives (statData, m × 7) → ``motComps`` pass 0."""
-    p = [list(map(float, row)) for row in np.asarray(prims, dtype=np.float64).reshape(-1, 7)]
+    p = np.asarray(prims, dtype=np.float64).reshape(-1, 7).tolist()
     r = len(p)
     out: list[list[float]] = []
     amp_hi, amp_lo = params.pair_amplitude_ratio, 1.0 / params.pair_amplitude_ratio
@@ -433,13 +433,10 @@ def _c7_amplitude_context(rows, start, p: CompositionParams) -> list[list[float]
     return _delete_empty(rows)
 
 
-def clean_up(motcomps: np.ndarray, state_vector: np.ndarray,
-             params: CompositionParams) -> np.ndarray:
-    """One call of the original's ``cleanUp`` (passes C0-C7, spec §4.6) on an m × 11 table;
-    ``state_vector`` is SD (only SD(2), the start of Rotation, gates the passes)."""
-    rows = [list(map(float, r)) for r in np.asarray(motcomps, dtype=np.float64).reshape(-1, 11)]
+def _clean_up_rows(rows: list[list[float]], state_vector: np.ndarray,
+                   params: CompositionParams) -> list[list[float]]:
     if not rows:
-        return np.zeros((0, 11))
+        return rows
     start = _start_index(rows, state_vector)  # C0, reused after deletions (E-19)
     rows = _c1_repeated_adjustments(rows, start, params)
     rows = _c2_repeated_classes(rows)
@@ -447,8 +444,16 @@ def clean_up(motcomps: np.ndarray, state_vector: np.ndarray,
     rows = _c4_duration_merge(rows, start, params)
     _c5_weak_contacts(rows, max_amp, params)
     rows = _c6_adjustments(rows, start, params)
-    rows = _c7_amplitude_context(rows, start, params)
-    return np.array(rows, dtype=np.float64).reshape(-1, 11)
+    return _c7_amplitude_context(rows, start, params)
+
+
+def clean_up(motcomps: np.ndarray, state_vector: np.ndarray,
+             params: CompositionParams) -> np.ndarray:
+    """One call of the original's ``cleanUp`` (passes C0-C7, spec §4.6) on an m × 11 table;
+    ``state_vector`` is SD (only SD(2), the start of Rotation, gates the passes)."""
+    rows = np.asarray(motcomps, dtype=np.float64).reshape(-1, 11).tolist()
+    return np.array(_clean_up_rows(rows, state_vector, params),
+                    dtype=np.float64).reshape(-1, 11)
 
 
 def compose_axis(prims: np.ndarray, state_vector: np.ndarray,
@@ -456,9 +461,12 @@ def compose_axis(prims: np.ndarray, state_vector: np.ndarray,
     """MCs of one axis from its clean primitives: pairing, then ``cleanup_cycles`` clean-up
     calls, every stage kept."""
     params = profile.compositions
-    stages = [pair_primitives(prims, params)]
+    first = pair_primitives(prims, params)
+    stages = [first]
+    rows = first.tolist()
     for _ in range(params.cleanup_cycles):
-        stages.append(clean_up(stages[-1], state_vector, params))
+        rows = _clean_up_rows(rows, state_vector, params)
+        stages.append(np.array(rows, dtype=np.float64).reshape(-1, 11))
     return CompositionResult(tuple(stages))
 
 

@@ -295,15 +295,18 @@ def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams) -> _Win
 # Segmentation of one axis
 
 
-def _segment_one(t, y, axis, table: _Windows, params: PrimitiveParams, exact: bool,
-                 vdm: np.ndarray):
-    """Run the original's window loop (spec §3.2) over one axis; returns the raw rows
-    (without labels) as lists [avg, max, min, start, finish, slope]."""
+def _scan_axis(t, y, axis, table: _Windows, params: PrimitiveParams, vdm: np.ndarray):
+    """Run the original's window loop (spec §3.2) over one axis.
+
+    Returns the segments as (first sample, last sample of the fitted window, last sample of
+    the segment, closed-form slope, closed-form intercept); the last segment's fitted window
+    is the final window and its values are the raw samples."""
     w = params.window_length
     n = t.shape[0]
     last = n - 1
     dec_tab = table.decision[axis]
-    kmax = dec_tab.shape[1] if dec_tab.ndim == 2 else 0
+    kmax = dec_tab.shape[1] if dec_tab.shape[0] else 0
+    slope_tab, icpt_tab = table.slope[axis], table.icpt[axis]
     ext: dict[int, tuple] = {}  # start block -> (first k, decisions, slopes, intercepts)
 
     def extended(a: int, k: int) -> tuple[int, float, float]:
@@ -337,72 +340,133 @@ def _segment_one(t, y, axis, table: _Windows, params: PrimitiveParams, exact: bo
         i = k - chunk[0]
         return chunk[1][i], chunk[2][i], chunk[3][i]
 
-    def fit(s: int, e: int, a: int, k: int) -> tuple[float, float]:
-        if exact:
-            return polyfit_octave(t[s:e + 1], y[s:e + 1], vdm[s:e + 1])
-        if 1 <= k <= kmax and a < dec_tab.shape[0]:
-            return float(table.slope[axis, a, k - 1]), float(table.icpt[axis, a, k - 1])
-        if k > kmax:
-            _, b1, b0 = extended(a, k)
-            return b1, b0
-        tt, yy = t[s:e + 1], y[s:e + 1]
-        tm, ym = tt.mean(), yy.mean()
-        b1 = float(((tt - tm) * (yy - ym)).sum() / ((tt - tm) ** 2).sum())
-        return b1, float(ym - b1 * tm)
-
-    rows = []
+    segs = []
     a, k = 0, 1  # current window: samples [w*a, w*(a+k)]
-    div = params.zero_length_finish_divisor
     while True:
         end = w * (a + k)
-        if end > last:  # final window: never cut; last segment uses the raw data
-            s = w * a
-            slope, _ = fit(s, last, a, -1)
-            seg = y[s:]
-            mx, mn = float(seg.max()), float(seg.min())
-            rows.append(_stat_row(mx, mn, float(t[s]), float(t[last]), slope, div))
+        if end > last:  # final window: never cut; the last segment uses the raw data
+            segs.append((w * a, last, last, math.nan, math.nan))
             break
         if k <= kmax:
             d = int(dec_tab[a, k - 1])
         else:
             d = extended(a, k)[0]
         if d == 2:
-            s = w * a
-            rsq = rsq_octave(t[s:end + 1], y[s:end + 1], params, vdm[s:end + 1])
+            s0 = w * a
+            rsq = rsq_octave(t[s0:end + 1], y[s0:end + 1], params, vdm[s0:end + 1])
             d = 0 if rsq > params.fit_threshold else 1
         if d == 0:
             k += 1
             continue
         # cut: the segment takes the failing window's fit and slope (E-3)
-        s = w * a
-        slope, icpt = fit(s, end, a, k)
-        finish = end if k == 1 and a == 0 else end - w
-        f_first = float(t[s]) * slope + icpt
-        f_last = float(t[finish]) * slope + icpt
-        rows.append(_stat_row(max(f_first, f_last), min(f_first, f_last), float(t[s]),
-                              float(t[finish]), slope, div))
-        if k == 1 and a == 0:
+        if k <= kmax:
+            b1, b0 = float(slope_tab[a, k - 1]), float(icpt_tab[a, k - 1])
+        else:
+            _, b1, b0 = extended(a, k)
+        special = k == 1 and a == 0  # the first window 1..6 failed: keep all of it
+        segs.append((w * a, end, end if special else end - w, b1, b0))
+        if special:
             a, k = 1, 1
         else:
             a, k = a + k - 1, 2
-    return rows
+    return segs
 
 
-def _stat_row(mx: float, mn: float, start: float, finish: float, slope: float,
-              div: float) -> list[float]:
-    if (mx >= 0 and mn >= 0) or (mx <= 0 and mn <= 0):
-        avg = (mx + mn) / 2
-    else:
-        avg = mx - (abs(mx) + abs(mn)) / 2
-    if start == finish:
-        finish = finish + finish / div
-    return [avg, mx, mn, start, finish, slope]
+def _fma_many(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Element-wise a·b + c with one rounding: Dekker's exact product and an error-free sum;
+    the rare results next to a rounding midpoint are redone with :func:`_fma`."""
+    p = a * b
+    ta = _SPLIT * a
+    ah = ta - (ta - a)
+    al = a - ah
+    tb = _SPLIT * b
+    bh = tb - (tb - b)
+    bl = b - bh
+    e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    s = c + p
+    z = s - c
+    t = (c - (s - z)) + (p - z)  # c + p = s + t exactly
+    u = t + e  # rounding error of u is at most half an ulp of u
+    r = s + u
+    z = r - s
+    err = (s - (r - z)) + (u - z)  # s + u = r + err exactly
+    half = np.spacing(np.abs(r)) / 2
+    slack = 2 * np.spacing(np.abs(u))
+    risky = ((np.abs(np.abs(err) - half) <= slack)
+             | (np.abs(np.abs(err) - half / 2) <= slack)) & (u != 0)
+    for i in np.flatnonzero(risky):
+        r[i] = _fma(float(a[i]), float(b[i]), float(c[i]))
+    return r
+
+
+def _polyfit_windows(t: np.ndarray, y2: np.ndarray, axes: np.ndarray, starts: np.ndarray,
+                     ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`polyfit_octave` of many windows ``[starts, ends]`` of rows ``axes`` of ``y2``,
+    batched per window length: NumPy's stacked Householder QR and matrix products give the same
+    bits as the per-window LAPACK calls (checked on the shared data), the column pivoting of
+    ``dgeqp3`` is reproduced by ordering the columns by their norms (near-ties per window)."""
+    slopes = np.empty(starts.shape[0])
+    icpts = np.empty(starts.shape[0])
+    lengths = ends - starts + 1
+    for m in np.unique(lengths).tolist():
+        sel = np.flatnonzero(lengths == m)
+        if m < 2:
+            for i in sel.tolist():
+                s0 = int(starts[i])
+                slopes[i], icpts[i] = polyfit_octave(t[s0:s0 + 1], y2[axes[i], s0:s0 + 1])
+            continue
+        idx = starts[sel][:, None] + np.arange(m)
+        tw = t[idx]
+        yw = np.ascontiguousarray(y2[axes[sel][:, None], idx])
+        norm_t = np.sqrt(np.einsum("ij,ij->i", tw, tw))
+        root_m = math.sqrt(m)
+        near = np.abs(norm_t - root_m) <= 1e-12 * root_m
+        swap = norm_t < root_m  # dgeqp3 puts the column with the larger norm first
+        v = np.empty((sel.shape[0], m, 2))
+        v[:, :, 0] = np.where(swap[:, None], 1.0, tw)
+        v[:, :, 1] = np.where(swap[:, None], tw, 1.0)
+        q, r = np.linalg.qr(v)
+        qt = np.ascontiguousarray(np.swapaxes(q, 1, 2))
+        b = np.matmul(qt, yw[:, :, None])[:, :, 0]
+        x2 = b[:, 1] / r[:, 1, 1]
+        x1 = _fma_many(-r[:, 0, 1], x2, b[:, 0]) / r[:, 0, 0]
+        slopes[sel] = np.where(swap, x2, x1)
+        icpts[sel] = np.where(swap, x1, x2)
+        for j in np.flatnonzero(near).tolist():
+            i = int(sel[j])
+            s0, e0 = int(starts[i]), int(ends[i])
+            slopes[i], icpts[i] = polyfit_octave(t[s0:e0 + 1], y2[axes[i], s0:e0 + 1])
+    return slopes, icpts
+
+
+def _closed_form_fit(t: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    tm, ym = t.mean(), y.mean()
+    b1 = float(((t - tm) * (y - ym)).sum() / ((t - tm) ** 2).sum())
+    return b1, float(ym - b1 * tm)
+
+
+def _segment_rows(t: np.ndarray, y: np.ndarray, segs: np.ndarray, slopes: np.ndarray,
+                  icpts: np.ndarray, params: PrimitiveParams) -> np.ndarray:
+    """statData columns 1-6 of one axis from its segments and fits (spec §3.3)."""
+    s0 = segs[:, 0].astype(np.intp)
+    fin = segs[:, 2].astype(np.intp)
+    t0, t1 = t[s0], t[fin]
+    f0 = t0 * slopes + icpts  # polyval: two roundings
+    f1 = t1 * slopes + icpts
+    mx = np.maximum(f0, f1)  # the fit is monotone in t: extremes at the ends
+    mn = np.minimum(f0, f1)
+    seg_last = y[int(s0[-1]):]
+    mx[-1], mn[-1] = seg_last.max(), seg_last.min()  # last segment: raw samples (E-4)
+    same = ((mx >= 0) & (mn >= 0)) | ((mx <= 0) & (mn <= 0))
+    avg = np.where(same, (mx + mn) / 2, mx - (np.abs(mx) + np.abs(mn)) / 2)
+    finish = np.where(t0 == t1, t1 + t1 / params.zero_length_finish_divisor, t1)
+    return np.column_stack([avg, mx, mn, t0, finish, slopes])
 
 
 def segment_raw(time_s: np.ndarray, values: np.ndarray, profile: Profile,
                 numerics: str = "octave") -> list[np.ndarray]:
     """Unlabelled raw segments (m × 6: avg, max, min, start, finish, slope) of each column of
-    ``values`` ((n,) or (n, naxes)), all axes decided together."""
+    ``values`` ((n,) or (n, naxes)), all axes decided and fitted together."""
     params = profile.primitives
     t = np.ascontiguousarray(time_s, dtype=np.float64)
     y = np.asarray(values, dtype=np.float64)
@@ -414,10 +478,31 @@ def segment_raw(time_s: np.ndarray, values: np.ndarray, profile: Profile,
     if numerics not in ("octave", "fast"):
         raise ValueError(f"numerics must be 'octave' or 'fast', not {numerics!r}")
     table = _window_table(t, y2, params)
-    exact = numerics == "octave"
     vdm = vandermonde(t)
-    return [np.array(_segment_one(t, y2[j], j, table, params, exact, vdm), dtype=np.float64)
-            .reshape(-1, 6) for j in range(y2.shape[0])]
+    per_axis = [np.array(_scan_axis(t, y2[j], j, table, params, vdm), dtype=np.float64)
+                for j in range(y2.shape[0])]
+    counts = [p.shape[0] for p in per_axis]
+    segs = np.concatenate(per_axis)
+    axes = np.repeat(np.arange(y2.shape[0]), counts)
+    starts = segs[:, 0].astype(np.intp)
+    ends = segs[:, 1].astype(np.intp)
+    if numerics == "octave":
+        slopes, icpts = _polyfit_windows(t, y2, axes, starts, ends)
+    else:
+        slopes, icpts = segs[:, 3].copy(), segs[:, 4].copy()
+        for i in np.flatnonzero(np.isnan(slopes)).tolist():  # final windows
+            s0, e0 = int(starts[i]), int(ends[i])
+            if e0 == s0:
+                slopes[i], icpts[i] = polyfit_octave(t[s0:e0 + 1], y2[axes[i], s0:e0 + 1])
+            else:
+                slopes[i], icpts[i] = _closed_form_fit(t[s0:e0 + 1], y2[axes[i], s0:e0 + 1])
+    out = []
+    pos = 0
+    for j, c in enumerate(counts):
+        sl = slice(pos, pos + c)
+        out.append(_segment_rows(t, y2[j], segs[sl], slopes[sl], icpts[sl], params))
+        pos += c
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -436,7 +521,7 @@ def _div(a: float, b: float) -> float:
 def _delete_empty(rows: list[list[float]]) -> list[list[float]]:
     if len(rows) <= 1:
         return rows
-    return [r for r in rows if any(v != 0.0 for v in r)]
+    return [r for r in rows if any(r)]  # any(): a float is truthy iff != 0 (NaN too)
 
 
 def _merge_primitives(rows: list[list[float]], i: int, k: int, params: PrimitiveParams) -> None:
@@ -471,7 +556,7 @@ def _merge_primitives(rows: list[list[float]], i: int, k: int, params: Primitive
 
 def merge_repeated(raw: np.ndarray, params: PrimitiveParams) -> np.ndarray:
     """Clean-up pass P1: runs of equal labels merged, until a sweep finds none."""
-    rows = _delete_empty([list(map(float, r)) for r in raw])
+    rows = _delete_empty(np.asarray(raw, dtype=np.float64).tolist())
     while True:
         merged_any = False
         r = len(rows)
@@ -497,7 +582,7 @@ def merge_repeated(raw: np.ndarray, params: PrimitiveParams) -> np.ndarray:
 def merge_by_duration(merged: np.ndarray, params: PrimitiveParams) -> np.ndarray:
     """Clean-up pass P2: a much shorter neighbour of similar amplitude is absorbed (one
     sweep; only the first primitive of a pair is tested for impulses, E-12)."""
-    rows = [list(map(float, r)) for r in merged]
+    rows = np.asarray(merged, dtype=np.float64).tolist()
     r = len(rows)
     amp_hi = params.cleanup_amplitude_ratio
     amp_lo = 1.0 / params.cleanup_amplitude_ratio

@@ -15,6 +15,7 @@ from rcbht.fidelity import read_stages, segments_identical, stage
 from rcbht.labels import BNEG, BPOS, CONS, MNEG, MPOS, NIMP, PIMP, SNEG, SPOS
 from rcbht.primitives import (
     PrimitiveError,
+    _polyfit_windows,
     axis_domain,
     axis_thresholds,
     classify_gradients,
@@ -265,6 +266,37 @@ def test_random_signals_tile_the_time_axis(values, period, axis):
         # consecutive segments share their boundary sample: no gap, no overlap
         assert np.array_equal(m[1:, 3], finish[:-1])
         assert np.all(finish >= m[:, 3])
+
+
+# ------------------------------------------------------------------------------ numerics
+
+
+def test_batched_fits_equal_per_window_lapack_bit_for_bit():
+    """The batched fits (stacked QR, products, vectorised fused back substitution) give the
+    same bits as one LAPACK dgeqp3/dorgqr call per window, pivoted windows included."""
+    rng = np.random.default_rng(7)
+    n = 3000
+    t = np.round(np.arange(n) * 0.005, 3)
+    y2 = np.cumsum(rng.normal(0, 0.05, (6, n)), axis=1).round(6)
+    lengths = rng.integers(2, 60, 600)
+    starts = np.concatenate([rng.integers(0, 150, 100), rng.integers(0, n - 61, 500)])
+    axes = rng.integers(0, 6, 600)
+    slopes, icpts = _polyfit_windows(t, y2, axes, starts, starts + lengths - 1)
+    for i in range(600):
+        s0, e0 = int(starts[i]), int(starts[i] + lengths[i])
+        assert (slopes[i], icpts[i]) == polyfit_octave(t[s0:e0], y2[axes[i], s0:e0])
+
+
+@pytest.mark.parametrize("numerics", ["octave", "fast"])
+def test_numerics_agree_on_decisions(numerics):
+    rng = np.random.default_rng(3)
+    t = np.round(np.arange(1500) * 0.005, 3)
+    w = np.cumsum(rng.normal(0, 0.2, (1500, 6)), axis=0).round(6)
+    ref = segment_axes(t, w, P16, numerics="octave")
+    got = segment_axes(t, w, P16, numerics=numerics)
+    for a, b in zip(ref, got, strict=True):
+        np.testing.assert_array_equal(a.raw[:, [3, 4, 6]], b.raw[:, [3, 4, 6]])
+        np.testing.assert_allclose(a.raw, b.raw, rtol=1e-9, atol=1e-9)
 
 
 # ------------------------------------------------------------------------------ oracle
