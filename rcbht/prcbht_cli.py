@@ -195,8 +195,11 @@ def _format_verdict(v: dict) -> str:
 def cmd_verify(args: argparse.Namespace) -> int:
     from rcbht.plot_beliefs import plot_hlb_beliefs, plot_llb_beliefs
     from rcbht.prcbht import PRCBHT, ModelError
+    from rcbht.verifier_cli import default_model_path
 
-    model_path = Path(args.model) if args.model else bundled_model_path()
+    # default: the bundled SnapVerifier (it beats the pRCBHT in `rcbht evaluate --protocol`,
+    # docs/accuracy.md), else the bundled pRCBHT
+    model_path = Path(args.model) if args.model else default_model_path(bundled_model_path())
     if not model_path.is_file():
         raise _error(f"{model_path}: no model file" + ("" if args.model else
                      f" (build the bundled one with: {BUNDLED_COMMAND}, or give --model)"))
@@ -216,10 +219,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
               for d in _progress(dirs, "rcbht verify")]
     results = []
     for tr in traces:
-        v = model._verdict(tr)
-        from rcbht.prcbht import _verdict_json
-
-        out = _verdict_json(tr.trial, v)
+        out = model.judge(tr)
         if args.plot:
             pdir = Path(args.plot_dir)
             out["plots"] = [
@@ -244,7 +244,8 @@ def add_verify(sub: argparse._SubParsersAction) -> None:
         f"{BUNDLED_MODEL}): verdict, failed state and per-state beliefs against the SVL "
         "thresholds.")
     p.add_argument("trial_dirs", nargs="+", metavar="TRIAL_DIR")
-    p.add_argument("--model", help=f"model JSON (default: the bundled rcbht/{BUNDLED_MODEL})")
+    p.add_argument("--model", help="model JSON, pRCBHT or SnapVerifier (default: the bundled "
+                   f"SnapVerifier rcbht/models/verifier_default.json, else rcbht/{BUNDLED_MODEL})")
     p.add_argument("--json", action="store_true", help="print JSON verdicts")
     p.add_argument("--plot", action="store_true",
                    help="write Fig. 6/7-like PNGs (LLB beliefs; HLB beliefs with thresholds)")

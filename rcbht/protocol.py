@@ -592,7 +592,8 @@ def report_markdown(report: Mapping) -> str:
 
 
 def write_plots(report: Mapping, out_dir: Path) -> list[Path]:
-    """Calibration (reliability) plots and confusion matrices of the verifier per split."""
+    """Per split: reliability diagram of the verifier's outer-fold probabilities (every
+    variant) and its confusion matrix (first variant)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -601,49 +602,47 @@ def write_plots(report: Mapping, out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for split, rep in report["splits"].items():
-        recs_label = {}
-        data_root = None
-        del data_root
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-        ax = axes[0]
+        variants = rep["variants"]
+        if not variants:
+            continue
+        fig, (ax, axc) = plt.subplots(1, 2, figsize=(10, 4.2))
         ax.plot([0, 1], [0, 1], "k:", lw=1)
-        for variant, vr in rep["variants"].items():
-            preds = vr["predictions"]
+        bins = np.linspace(0, 1, 6)
+        for variant, vr in variants.items():
             labels = vr.get("labels")
-            if labels is None:
+            if not labels:
                 continue
-            p = np.array([preds[t] for t in labels])
+            p = np.array([vr["predictions"][t] for t in labels])
             y = np.array([labels[t] for t in labels])
-            bins = np.linspace(0, 1, 6)
-            idx = np.clip(np.digitize(p, bins) - 1, 0, 4)
-            xs, ys = [], []
-            for b in range(5):
-                sel = idx == b
-                if sel.any():
-                    xs.append(p[sel].mean())
-                    ys.append(y[sel].mean())
-            ax.plot(xs, ys, "o-", label=variant)
-            recs_label = labels
-        ax.set_xlabel("predicted P(success)")
+            idx = np.clip(np.digitize(p, bins) - 1, 0, len(bins) - 2)
+            pts = [(p[idx == b].mean(), y[idx == b].mean(), int((idx == b).sum()))
+                   for b in range(len(bins) - 1) if (idx == b).any()]
+            ax.plot([q[0] for q in pts], [q[1] for q in pts], "o-", label=variant)
+        ax.set_xlabel("predicted P(success) (outer-fold)")
         ax.set_ylabel("observed success rate")
-        ax.set_title(f"{split}: calibration (outer-fold predictions)")
+        ax.set_xlim(0, 1)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(f"{split}: calibration, 5 bins")
         ax.legend(fontsize=8)
-        m = rep["variants"]["full"]["methods"]["SnapVerifier"]["confusion"]
-        cm = np.array([[m["tn"], m["fp"]], [m["fn"], m["tp"]]])
-        ax = axes[1]
-        ax.imshow(cm, cmap="Blues")
+        first = next(iter(variants))
+        m = variants[first]["methods"]["SnapVerifier"]
+        c = m["confusion"]
+        cm = np.array([[c["tn"], c["fp"]], [c["fn"], c["tp"]]])
+        axc.imshow(cm, cmap="Blues")
         for i in range(2):
             for j in range(2):
-                ax.text(j, i, str(cm[i, j]), ha="center", va="center", fontsize=14)
-        ax.set_xticks([0, 1], ["failure", "success"])
-        ax.set_yticks([0, 1], ["failure", "success"])
-        ax.set_xlabel("predicted")
-        ax.set_ylabel("label")
-        ax.set_title(f"{split}: confusion (as recorded, n={len(recs_label)})")
+                axc.text(j, i, str(cm[i, j]), ha="center", va="center", fontsize=14)
+        axc.set_xticks([0, 1], ["failure", "success"])
+        axc.set_yticks([0, 1], ["failure", "success"])
+        axc.set_xlabel("predicted")
+        axc.set_ylabel("label")
+        axc.set_title(f"{split}: confusion [{first}], n={m['n']}")
         fig.tight_layout()
-        path = out_dir / f"verifier_{split}.png"
-        fig.savefig(path, dpi=90)
+        path = out_dir / f"verifier_{split.replace(':', '_')}.png"
+        tmp = path.with_name(f".{path.name}.tmp.png")
+        fig.savefig(tmp, dpi=90)
         plt.close(fig)
+        tmp.replace(path)
         paths.append(path)
     return paths
 

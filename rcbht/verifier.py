@@ -531,6 +531,7 @@ class SnapVerifier:
                 "trial": m.name,
                 "verdict": "success" if success else "failure",
                 "p_success": p,
+                "threshold": float(self.threshold_),
                 "failed_state": self.failed_state_from(reached, beliefs[k], success),
                 "beliefs": {s: float(beliefs[k, j]) for j, s in enumerate(VERIFIED_STATES)},
                 "states_reached": [s for s, r in zip(STATES, reached, strict=True) if r],
@@ -581,6 +582,9 @@ class SnapVerifier:
         try:
             with os.fdopen(fd, "w") as handle:
                 handle.write(data)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a model file is for everyone
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

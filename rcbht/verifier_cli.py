@@ -30,6 +30,12 @@ def bundled_verifier_path() -> Path:
     return Path(str(resources.files("rcbht").joinpath(BUNDLED_VERIFIER)))
 
 
+def default_model_path(prcbht_bundled: Path) -> Path:
+    """The model `rcbht verify` uses without --model: the bundled SnapVerifier if shipped."""
+    path = bundled_verifier_path()
+    return path if path.is_file() else prcbht_bundled
+
+
 def is_verifier_model(path: Path) -> bool:
     """True if `path` is a SnapVerifier JSON file (by its `format` field)."""
     from rcbht.verifier import FORMAT_NAME

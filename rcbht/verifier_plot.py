@@ -19,9 +19,11 @@ def plot_verdict(result: Mapping, path: str | Path, dpi: int = 100) -> Path:
                                    gridspec_kw={"width_ratios": [1, 1.6]})
     states = list(result["beliefs"])
     values = [result["beliefs"][s] for s in states]
-    colours = ["tab:green" if v >= 0.5 else "tab:red" for v in values]
+    cut = float(result.get("threshold", 0.5))
+    colours = ["tab:green" if v >= cut else "tab:red" for v in values]
     ax0.bar(states, values, color=colours)
-    ax0.axhline(0.5, color="k", ls=":", lw=1)
+    ax0.axhline(cut, color="k", ls=":", lw=1, label=f"threshold {cut:.2f}")
+    ax0.legend(fontsize=8, loc="upper right")
     ax0.set_ylim(0, 1)
     ax0.set_ylabel("P(success | states so far)")
     for s in states:

@@ -205,7 +205,8 @@ def test_verify_without_model_uses_the_bundled_model(capsys):
     assert bundled_model_path().is_file()
     bundled = PRCBHT.load(bundled_model_path())
     assert bundled.settings_.tables == "shipped" and bundled.training_["n_successes"] == 7
-    assert main(["verify", str(FIXTURES), "--json"]) == 0
+    # (the default of `rcbht verify` is now the bundled SnapVerifier, issue 13)
+    assert main(["verify", str(FIXTURES), "--json", "--model", str(bundled_model_path())]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {v["trial"] for v in out} == {p.name for p in FIXTURES.iterdir() if p.is_dir()}
     by_name = {v["trial"]: v for v in out}

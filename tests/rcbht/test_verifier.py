@@ -145,3 +145,50 @@ def test_fit_needs_both_classes(synthetic):
     with pytest.raises(ValueError, match="both successes and failures"):
         SnapVerifier().fit([synthetic["mats"][p] for p in synthetic["train"][:4]],
                            synthetic["labels"][:4])
+
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "authors"
+
+
+def test_cli_verify_defaults_to_the_bundled_verifier(capsys):
+    from rcbht.cli import main
+    from rcbht.verifier_cli import bundled_verifier_path
+
+    assert bundled_verifier_path().is_file()
+    assert main(["verify", str(FIXTURES), "--json", "--explain", "--top", "3"]) == 0
+    out = {v["trial"]: v for v in json.loads(capsys.readouterr().out)}
+    assert out["SIME__XX+x0.0008-y0.006+r0.1443"]["verdict"] == "failure"
+    assert out["SIME__XX+x0.0008-y0.006+r0.1443"]["failed_state"] in ("Rotation", "Snap")
+    assert out["SIMS__Trial__20120427-1122-SideApproach-S"]["verdict"] == "success"
+    for v in out.values():
+        assert set(v["beliefs"]) == {"Rotation", "Snap", "Mating"}
+        assert len(v["top_features"]) == 3
+        assert (v["verdict"] == "success") == (v["failed_state"] is None)
+
+
+def test_cli_train_verify_round_trip_and_bad_input(synthetic, tmp_path, capsys):
+    from rcbht.cli import main
+
+    labels = tmp_path / "labels.csv"
+    labels.write_text("trial_id,label\n" + "".join(
+        f"{p.name},{lab}\n" for p, lab in zip(synthetic["train"], synthetic["labels"],
+                                               strict=True)))
+    model = tmp_path / "m.json"
+    args = ["train", "--model-type", "verifier", *map(str, synthetic["train"]),
+            "--labels", str(labels), "--out", str(model), "--verifier-model",
+            "logistic_regression"]
+    assert main(args) == 0 and model.is_file()
+    capsys.readouterr()
+    assert main(["verify", str(synthetic["jam"]), "--model", str(model), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["verdict"] == "failure"
+    # no labels -> exit 2, nothing written
+    assert main(["train", "--model-type", "verifier", str(synthetic["ok"]),
+                 "--out", str(tmp_path / "x.json")]) == 2
+    assert not (tmp_path / "x.json").exists()
+    assert "labels" in capsys.readouterr().err
+    # a trial without a state file -> exit 2, one line naming the file
+    folder = _write_trial(tmp_path / "nostate", "success", 9)
+    (folder / "R_State.dat").unlink()
+    assert main(["verify", str(folder), "--model", str(model)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "R_State.dat" in err
