@@ -439,7 +439,6 @@ def key_llb_diagnosis(model, llb_trials: Sequence[LLBTrial]) -> dict[str, Any]:
     trials that pass and fail that state. The axis with the lowest factor among the failing
     trials is what limits the state."""
     from rcbht.hlb_belief import KEY_TABLES, key_factor, running_max_factor
-    from rcbht.prcbht import _verdict_json
     from rcbht.state_llbs import AXES, PROB_LLBS, STATES
 
     s = model.settings_
@@ -450,7 +449,7 @@ def key_llb_diagnosis(model, llb_trials: Sequence[LLBTrial]) -> dict[str, Any]:
     unreached: dict[str, int] = {st: 0 for st in STATES}
     for t in llb_trials:
         tr = model.trace(t)
-        v = _verdict_json(tr.trial, model._verdict(tr))
+        v = model.judge(tr)
         if v["failed_state"]:
             failed_at[v["failed_state"]] += 1
         for st in STATES:

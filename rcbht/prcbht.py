@@ -247,10 +247,14 @@ class PRCBHT:
         s = self.settings_
         return verdict(trace.hlb, self.thresholds_, s.window, s.statistic, s.comparison)
 
+    def judge(self, trace: BeliefTrace) -> dict:
+        """Verdict dict of an already computed :meth:`trace` (no recomputation)."""
+        self._check_fitted()
+        return _verdict_json(trace.trial, self._verdict(trace))
+
     def predict(self, trial: Any) -> dict:
         """Verdict dict of one trial (see the module docstring)."""
-        tr = self.trace(trial)
-        return _verdict_json(tr.trial, self._verdict(tr))
+        return self.judge(self.trace(trial))
 
     def predict_proba(self, trial: Any) -> dict[str, float]:
         """Per-state success belief: stat of B(k) over the state's transitional window
