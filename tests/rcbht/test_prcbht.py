@@ -197,8 +197,9 @@ def test_paper_thresholds_from_shipped_tables(shared_data):
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "authors"
 
 
-def test_verify_without_model_uses_the_bundled_model(capsys):
-    """``rcbht verify`` (no --model) on the shipped fixture trials, LLBs from our taxonomy."""
+def test_verify_with_the_bundled_prcbht_model(capsys):
+    """``rcbht verify --model <bundled pRCBHT>`` on the shipped fixture trials, LLBs from our
+    taxonomy."""
     from rcbht.cli import main
     from rcbht.prcbht_cli import bundled_model_path
 
