@@ -394,17 +394,19 @@ def _prcbht_available():
     return PRCBHT
 
 
-def _prcbht_predict(feats: VariantFeatures, y, train, test) -> tuple[np.ndarray, str | None]:
-    """pRCBHT (default profile) trained on the training fold's successes, on the same LLBs."""
+def _prcbht_predict(feats: VariantFeatures, y, train, test,
+                    profile: str = "rcbht-2016") -> tuple[np.ndarray, str | None]:
+    """A pRCBHT profile trained on the training fold (successes with four state times, as in
+    its own protocol; the cv profile also gets the fold's failures), on the same LLBs."""
     PRCBHT = _prcbht_available()
     if PRCBHT is None:
         return np.zeros(len(test), int), "rcbht.prcbht not available"
     try:
-        # as the pRCBHT's own protocol: successes whose state file has four times
-        succ = [feats.llb_trials[i] for i in train
-                if y[i] == 1 and feats.llb_trials[i] is not None
-                and len(feats.llb_trials[i].state_times_s) == 4]
-        model = PRCBHT().fit(succ)
+        usable = [i for i in train if feats.llb_trials[i] is not None]
+        succ = [i for i in usable if y[i] == 1 and len(feats.llb_trials[i].state_times_s) == 4]
+        chosen = succ + ([i for i in usable if y[i] == 0] if profile == "cv" else [])
+        model = PRCBHT(profile).fit([feats.llb_trials[i] for i in chosen],
+                                    ["success" if y[i] else "failure" for i in chosen])
         pred = np.zeros(len(test), int)
         for j, i in enumerate(test):
             if feats.llb_trials[i] is None:
@@ -426,6 +428,9 @@ class ProtocolConfig:
     verifier_params: dict = field(default_factory=dict)
     variants: tuple[str, ...] = VARIANTS
     with_prcbht: bool = True
+    # pRCBHT profiles measured beside the verifier (all on our rcbht-2016 taxonomy's LLBs);
+    # "cv" chooses its setting by an inner CV and costs ~30 s per fold.
+    prcbht_profiles: tuple[str, ...] = ("rcbht-2016", "shipped-2012", "cv")
     progress: bool = True
 
 
@@ -472,14 +477,17 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
             cuts = np.full(len(recs), 0.5)
             beliefs = np.zeros((len(recs), 3))
             length_p = np.zeros(len(recs))
-            prc = np.zeros(len(recs), int)
-            prc_err = None
+            prc = {prof: np.zeros(len(recs), int) for prof in config.prcbht_profiles}
+            prc_err: dict[str, str] = {}
             for train, test in folds:
                 p, b, cut = _fit_predict_verifier(params, feats, y, groups, train, test)
                 proba[test], beliefs[test], cuts[test] = p, b, cut
                 length_p[test] = _length_only(feats.lengths_s, y, train, test)
                 if config.with_prcbht and variant == "full":
-                    prc[test], prc_err = _prcbht_predict(feats, y, train, test)
+                    for prof in config.prcbht_profiles:
+                        prc[prof][test], err = _prcbht_predict(feats, y, train, test, prof)
+                        if err:
+                            prc_err[prof] = err
             pred = (proba >= cuts).astype(int)
             named = _name_failed_states(feats, beliefs, proba, cuts)
             methods = {
@@ -496,10 +504,12 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
                     methods["baseline: our rule verdict (taxonomy HLBs)"] = summarise(
                         recs, np.array([bool(v) for v in our], int))
                 if config.with_prcbht:
-                    if prc_err is None:
-                        methods["pRCBHT (trained on fold successes)"] = summarise(recs, prc)
-                    else:
-                        split_rep["prcbht_error"] = prc_err
+                    for prof in config.prcbht_profiles:
+                        if prof in prc_err:
+                            split_rep.setdefault("prcbht_error", {})[prof] = prc_err[prof]
+                        else:
+                            methods[f"pRCBHT {prof} (trained in the same folds)"] = summarise(
+                                recs, prc[prof])
             split_rep["variants"][variant] = {
                 "methods": methods,
                 "predictions": {r.trial_id: float(v) for r, v in zip(recs, proba, strict=True)},
@@ -577,8 +587,8 @@ def report_markdown(report: Mapping) -> str:
             per = vr["methods"]["SnapVerifier"]["per_source"]
             lines.append("\nSnapVerifier per source: " + "; ".join(
                 f"{s}: acc {_fmt(m['accuracy'])} (n={m['n']})" for s, m in per.items()) + "\n")
-        if rep.get("prcbht_error"):
-            lines.append(f"pRCBHT not measured: {rep['prcbht_error']}\n")
+        for prof, err in (rep.get("prcbht_error") or {}).items():
+            lines.append(f"pRCBHT {prof} not measured: {err}\n")
     if report.get("cross_domain"):
         lines += ["#### protocol (b): cross-domain\n", HEADER]
         for name, r in report["cross_domain"].items():

@@ -211,6 +211,9 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--matrices", choices=("taxonomy", "oracle"), default="taxonomy",
                    help="taxonomy source for --protocol (default: our taxonomy)")
     p.add_argument("--folds", type=int, default=5, help="outer folds of --protocol (5)")
+    p.add_argument("--prcbht-profiles", nargs="*", default=None,
+                   help="pRCBHT profiles measured beside the verifier in --protocol (default: "
+                   "rcbht-2016 shipped-2012 cv; none to skip)")
     p.add_argument("--variants", nargs="+", default=None,
                    help="--protocol variants (default: all leak controls)")
     p.add_argument("--floor", type=float, nargs=2, action="append", default=[],
@@ -243,6 +246,9 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
         raise _error(f"--variants: unknown {bad[0]!r}; choose from {', '.join(VARIANTS)}")
     cfg = ProtocolConfig(outer_folds=args.folds, source=args.matrices, variants=variants,
                          progress=sys.stderr.isatty())
+    if args.prcbht_profiles is not None:
+        cfg.prcbht_profiles = tuple(args.prcbht_profiles)
+        cfg.with_prcbht = bool(args.prcbht_profiles)
     report = run_protocol(root, cfg, splits, [Path(s) for s in args.sweep])
     attach_labels(report, root)
     md = report_markdown(report)
