@@ -95,6 +95,7 @@ class CoverTrayParams:
     lip_height_mm: float = 1.3
     lip_thickness_mm: float = 0.8
     lip_clearance_mm: float = 0.1
+    lip: bool = True                       # False: no lip (cheaper contacts, no lip jams)
     cover_mass_kg: float = 7.5e-3          # hiro.md 4 (PC/ABS mesh integral)
     cover_com_mm: tuple[float, float, float] = (-0.16, -2.81, 4.38)
     cover_inertia_kgm2: tuple[float, float, float] = (3.58e-6, 1.51e-6, 5.00e-6)
@@ -179,6 +180,8 @@ class CoverTrayParams:
     def male_boxes(self) -> list[Box]:
         y0, y1 = self.outer_y_mm
         boxes = [_box(self.outer_near_x_mm, self.outer_far_x_mm, y0, y1, 0.0, self.cover_height_mm)]
+        if not self.lip:
+            return boxes
         c, hz = self.lip_clearance_mm, -self.lip_height_mm
         tn = min(self.lip_thickness_mm, self.rebate_near_mm - 2 * c)
         tf = min(self.lip_thickness_mm, self.rebate_far_mm - 2 * c)
@@ -269,17 +272,29 @@ class HandMount:
     r_wrist_ft, = RARM_LINK5 at rest) -> FIXED sensor joint at the mount pose -> the part
     (frame M). PyBullet reports the sensor joint's reaction at the part frame; the world
     moves it to the sensor point. Every extra link in this chain costs solver time on every
-    contact row, hence no separate sensor link."""
+    contact row, hence no separate sensor link.
+
+    Only the tool axis is compliant. A 6-axis compliance (lateral and rotational explicit
+    springs about the sensor point) was tried and went unstable at 1 kHz together with the
+    hook joints (measured, reason not found), so it is not offered."""
 
     base_mass_kg: float = 1.0
     flange_mass_kg: float = 0.3
     wrist_travel_m: float = 0.02
+
     part_in_sensor: tuple[tuple[float, float, float], tuple[float, float, float]] = (
         MALE_PART_IN_RARM_LINK5)
 
 
 HAND_BASE_LINK = "hand_base"
-WRIST_JOINT = "wrist_compliance"
+WRIST_JOINT = "wrist_compliance"      # the axial one (tool axis); with "6dof" also _y.._rz
+
+
+def wrist_joint_names(mount: HandMount) -> list[str]:
+    """Names of the wrist compliance joints (one: the tool axis)."""
+    return [WRIST_JOINT]
+
+
 SENSOR_JOINT = "r_wrist_ft_joint"
 SENSOR_FRAME_LINK = "flange"
 PART_LINK = "male_part"
@@ -298,15 +313,17 @@ def male_urdf_text(template: SnapTemplate, mount: HandMount = HandMount(),
     h = template.hook
     links = [
         Link(HAND_BASE_LINK, Inertial(mount.base_mass_kg, (0.0, 0.0, 0.0),
-                                      (0.01, 0.0, 0.0, 0.01, 0.0, 0.01)),
+                                      (0.01 * mount.base_mass_kg, 0.0, 0.0,
+                                       0.01 * mount.base_mass_kg, 0.0, 0.01 * mount.base_mass_kg)),
              comment="held at RARM_LINK5 by the world's constraint"),
-        Link("flange", Inertial(mount.flange_mass_kg, (0.0, 0.0, 0.0),
-                                (1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-4))),
     ]
-    joints = [
-        Joint(WRIST_JOINT, "prismatic", HAND_BASE_LINK, "flange", axis=(1.0, 0.0, 0.0),
-              lower=-mount.wrist_travel_m, upper=mount.wrist_travel_m, velocity=1.0, effort=1e4,
-              comment="wrist compliance along the tool axis (RARM_LINK5 +x)"),
+    flange = Link("flange", Inertial(mount.flange_mass_kg, (0.0, 0.0, 0.0),
+                                     (3e-3, 0.0, 0.0, 3e-3, 0.0, 3e-3)))
+    joints = [Joint(WRIST_JOINT, "prismatic", HAND_BASE_LINK, "flange", axis=(1.0, 0.0, 0.0),
+                    lower=-mount.wrist_travel_m, upper=mount.wrist_travel_m, velocity=1.0,
+                    effort=1e4, comment="wrist compliance along the tool axis (RARM_LINK5 +x)")]
+    links.append(flange)
+    joints += [
         Joint(SENSOR_JOINT, "fixed", "flange", PART_LINK, mount.part_in_sensor[0],
               mount.part_in_sensor[1],
               comment="the F/T sensor joint; flange frame = r_wrist_ft (sensor frame)"),

@@ -70,8 +70,14 @@ class HookProfile:
         PyBullet applies joint damping explicitly and c dt / m_eff > ~1 makes the hooks
         flutter (measured with 0.3 on a hinge at 1 kHz).
     travel_limit_mm: how far the head can deflect inward (joint limit; hinge: asin(t/l)).
-    mass_kg: hook mass, inflated for stability (parts.md 8.2, snap-sim.md 0: omega dt <= 3;
-        a real hook is 40 mg and cannot be integrated at 1 kHz).
+    spring: "explicit" (default) = a joint force -k q - c qdot applied every physics step, or
+        "motor" = snap-sim.md's force-limited position motor (target 0, force k |q|), which is
+        stable up to omega dt ~ 3 but adds a solver row per hook that costs ~25 us per step in
+        contact here (measured: 182 -> 76 us per seated step without the hook motors).
+        An explicit spring needs omega dt <= 1 (snap-sim.md 3.2: fine at omega dt 0.86).
+    mass_kg: hook mass, inflated for stability (parts.md 8.2; a real hook is 40 mg and cannot
+        be integrated at 1 kHz): 20 g gives omega dt = 0.83 with the explicit spring; snap-sim.md
+        found the signature unchanged from 3 g to 30 g.
     """
 
     beam_length_mm: float = 4.2
@@ -86,11 +92,14 @@ class HookProfile:
     stiffness_N_per_mm: float = 13.9
     damping_ratio: float = 0.1
     travel_limit_mm: float = 1.0
-    mass_kg: float = 3e-3
+    spring: str = "explicit"
+    mass_kg: float = 0.02
 
     def validate(self) -> None:
         _require(self.joint in ("slide", "hinge"), "joint",
                  f"must be 'slide' or 'hinge', got {self.joint!r}")
+        _require(self.spring in ("explicit", "motor"), "spring",
+                 f"must be 'explicit' or 'motor', got {self.spring!r}")
         _positive(self, ("beam_length_mm", "beam_thickness_mm", "beam_width_mm", "undercut_mm",
                          "lead_in_deg", "retention_deg", "stiffness_N_per_mm",
                          "travel_limit_mm", "mass_kg"))
@@ -165,7 +174,7 @@ class HookProfile:
         i_com = 0.1 * self.mass_kg * d2
         if self.joint == "slide":
             return self.mass_kg, i_com
-        i_min = self.spring_constant * dt_s ** 2 / 4.0
+        i_min = self.spring_constant * dt_s ** 2 / (0.8 if self.spring == "explicit" else 2.0) ** 2
         i_com = max(i_min - self.mass_kg * d2, i_com)
         return i_com + self.mass_kg * d2, i_com
 

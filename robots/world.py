@@ -48,10 +48,10 @@ from robots.ground_truth import AssemblyState, GroundTruthProbe
 from robots.parts import (
     PART_LINK,
     SENSOR_JOINT,
-    WRIST_JOINT,
     CoverTrayParams,
     HandMount,
     SnapTemplate,
+    wrist_joint_names,
     write_part_urdfs,
 )
 from robots.sensor import WrenchPipeline
@@ -68,7 +68,7 @@ class WorldConfig:
     control_hz: float = 200.0
     solver_iterations: int = 50
     gui: bool = False
-    wrist_stiffness_N_per_m: float = 20000.0
+    wrist_stiffness_N_per_m: float = 20000.0          # along the tool axis (snap-sim.md 3.5)
     wrist_damping_ratio: float = 0.3
     contact_stiffness_N_per_m: float | None = None  # hard contacts; 1e7 = soft (see docstring)
     contact_damping_ratio: float = 0.3
@@ -76,7 +76,7 @@ class WorldConfig:
     ft_filter: str = "none"                        # "none" | "pivot" (pivot.md 4.5 IIR)
     ft_noise_force_N: float = 0.0                  # uniform noise amplitude, +-N
     ft_noise_moment_Nm: float = 0.0
-    tare_time_s: float = 0.05
+    tare_time_s: float = 0.15
     joint_speed_scale: float = 1.0                 # x the URDF velocity limits
     q_init: Sequence[float] = field(default_factory=lambda: hiro.Q_INIT.copy())
     render_size: tuple[int, int] = (480, 360)
@@ -183,7 +183,9 @@ class SnapWorld:
         self.hand = p.loadURDF(str(self.files.male_urdf), list(l5.p), list(l5.quat()),
                                physicsClientId=cid)
         names = self._joint_names(self.hand)
-        self.wrist_joint = names[WRIST_JOINT]
+        self.wrist_joints = [names[n] for n in wrist_joint_names(self.mount)]
+        self.wrist_joint = self.wrist_joints[0]
+        self.flange_link = self._link_index(self.hand, "flange")
         self.sensor_joint = names[SENSOR_JOINT]
         self.part_link = self._link_index(self.hand, PART_LINK)
         self.sites = self.parts.hook_sites()
@@ -212,12 +214,17 @@ class SnapWorld:
             raise ValueError(f"damping_ratio: {h.damping_ratio} gives c dt / m = {ratio:.2f} "
                              f"> 0.5 at dt = {self.dt} s; PyBullet's explicit joint damping "
                              f"would make the hooks flutter")
-        if h.omega_dt(self.dt) > 3.0:
-            raise ValueError(f"mass_kg: hook omega*dt = {h.omega_dt(self.dt):.2f} > 3 at dt = "
-                             f"{self.dt} s (snap-sim.md 0); raise the hook mass")
+        limit = 1.0 if h.spring == "explicit" else 3.0
+        if h.omega_dt(self.dt) > limit:
+            raise ValueError(f"mass_kg: hook omega*dt = {h.omega_dt(self.dt):.2f} > {limit:g} "
+                             f"at dt = {self.dt} s for a {h.spring} spring (snap-sim.md 0, 3.2); "
+                             f"raise the hook mass")
+        self.c_hook = c_hook
+        self._explicit = h.spring == "explicit"
         for j in self.hook_joints:
-            p.changeDynamics(self.hand, j, jointDamping=c_hook, jointLowerLimit=0.0,
-                             jointUpperLimit=h.joint_limit, physicsClientId=cid)
+            p.changeDynamics(self.hand, j, jointDamping=0.0 if self._explicit else c_hook,
+                             jointLowerLimit=0.0, jointUpperLimit=h.joint_limit,
+                             physicsClientId=cid)
         p.enableJointForceTorqueSensor(self.hand, self.sensor_joint, 1, physicsClientId=cid)
         # wrist spring at its static deflection
         self.m_tool = sum(p.getDynamicsInfo(self.hand, j, physicsClientId=cid)[0]
@@ -225,13 +232,19 @@ class SnapWorld:
         x_axis = l5.R[:, 0]
         q_w = -self.m_tool * 9.81 * x_axis[2] / c.wrist_stiffness_N_per_m
         p.resetJointState(self.hand, self.wrist_joint, q_w, physicsClientId=cid)
-        self.c_wrist = 2 * c.wrist_damping_ratio * math.sqrt(c.wrist_stiffness_N_per_m
-                                                             * self.m_tool)
+        # wrist spring: the distal mass (flange, part, hooks) sets the damping
+        m_dist = sum(p.getDynamicsInfo(self.hand, j, physicsClientId=cid)[0]
+                     for j in range(self.flange_link, nj))
+        ks = [c.wrist_stiffness_N_per_m]
+        cs = [2 * c.wrist_damping_ratio * math.sqrt(c.wrist_stiffness_N_per_m * m_dist)]
+        self.k_wrist, self.c_wrist_all = np.array(ks), np.array(cs)
+        self.c_wrist = cs[0]
         self.con = p.createConstraint(self.hand, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
                                       list(l5.p), [0, 0, 0, 1], list(l5.quat()),
                                       physicsClientId=cid)
         p.changeConstraint(self.con, maxForce=c.constraint_max_force_N, physicsClientId=cid)
-        self._spring_joints = [self.wrist_joint] + self.hook_joints
+        self._spring_joints = self.wrist_joints + self.hook_joints
+        self._n_wrist = len(self.wrist_joints)
         self._raw_period = np.zeros((self.n_sub, 6))
         # PyBullet reports a joint's reaction moment about the child link's CoM (its inertial
         # frame), in the child link's axes (measured: test_free_hanging_tool_reads_its_weight)
@@ -247,13 +260,14 @@ class SnapWorld:
             noise_force_N=c.ft_noise_force_N, noise_moment_Nm=c.ft_noise_moment_Nm,
             seed=self._seed)
         # settle and tare at the initial posture
+        self._sensor = Pose(l5.R.copy(), l5.p.copy())
         self.time_s = 0.0
         n_tare = max(1, int(round(c.tare_time_s / self.control_period_s)))
         raw = []
         for _ in range(n_tare):
             raw.append(self._advance(self.q, self.q))
-        self.sensor.tare(np.mean(raw[n_tare // 2:], axis=0))
-        self.sensor.update(raw[-1], self._l5.R)
+        self.sensor.tare(np.mean(raw[2 * n_tare // 3:], axis=0))
+        self.sensor.update(raw[-1], self._sensor.R)
         self.time_s = 0.0
         self.steps = 0
         self._gt: AssemblyState | None = None
@@ -355,7 +369,8 @@ class SnapWorld:
         sensor wrench (pivot sign, sensor frame) over the period: the sensor's own averaging
         over the control period (a 200 Hz sample of a 1 kHz stream without aliasing)."""
         cid, hand = self.cid, self.hand
-        k_w, c_w = self.config.wrist_stiffness_N_per_m, self.c_wrist
+        k_w, c_w = self.k_wrist.tolist(), self.c_wrist_all.tolist()
+        nw = self._n_wrist
         k_h = self.k_hook
         floor = 1e-5 * k_h * (1e-3 if self.parts.hook.joint == "slide" else 1e-2)
         nh = self._n_hooks
@@ -364,6 +379,7 @@ class SnapWorld:
         zeros = [0.0] * nh
         ones = [1.0] * nh
         maxf = self.config.constraint_max_force_N
+        explicit, c_h = self._explicit, self.c_hook
         # forward kinematics once per control period; the 1 kHz poses in between are
         # interpolated (position linear, quaternion nlerp). Joint motion is linear within the
         # period, so the error is ~r dtheta^2 / 8: 3e-9 m at 0.05 rad/s, 3e-5 m at full speed.
@@ -380,15 +396,25 @@ class SnapWorld:
                                jointChildFrameOrientation=qi.tolist(), maxForce=maxf,
                                physicsClientId=cid)
             st = p.getJointStates(hand, self._spring_joints, physicsClientId=cid)
-            p.setJointMotorControl2(hand, self.wrist_joint, p.TORQUE_CONTROL,
-                                    force=-k_w * st[0][0] - c_w * st[0][1], physicsClientId=cid)
-            p.setJointMotorControlArray(hand, hooks, p.POSITION_CONTROL, targetPositions=zeros,
-                                        forces=[k_h * abs(s[0]) + floor for s in st[1:]],
-                                        positionGains=ones, velocityGains=zeros,
-                                        physicsClientId=cid)
+            fw = [-kw * s[0] - cw * s[1] for kw, cw, s in zip(k_w, c_w, st[:nw])]
+            if explicit:   # wrist and hook springs as joint forces, one call
+                p.setJointMotorControlArray(
+                    hand, self._spring_joints, p.TORQUE_CONTROL,
+                    forces=fw + [-k_h * s[0] - c_h * s[1] for s in st[nw:]], physicsClientId=cid)
+            else:
+                p.setJointMotorControlArray(hand, self.wrist_joints, p.TORQUE_CONTROL,
+                                            forces=fw, physicsClientId=cid)
+                p.setJointMotorControlArray(hand, hooks, p.POSITION_CONTROL,
+                                            targetPositions=zeros,
+                                            forces=[k_h * abs(s[0]) + floor for s in st[nw:]],
+                                            positionGains=ones, velocityGains=zeros,
+                                            physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
             rows[i - 1] = p.getJointState(hand, self.sensor_joint, physicsClientId=cid)[2]
         self._l5 = b
+        fl = p.getLinkState(hand, self.flange_link, computeForwardKinematics=1,
+                            physicsClientId=cid)
+        self._sensor = Pose.from_pos_quat(fl[4], fl[5])
         # PyBullet reports the reaction about the part's CoM, in M axes, with the opposite sign
         # of pivot.md 4.3 (calibrated in test_world.py::test_free_hanging_tool_reads_its_weight);
         # move it to the sensor point, in sensor axes: f_S = R f_M, m_S = R m_M + p x f_S
@@ -414,7 +440,7 @@ class SnapWorld:
         self.q = q1
         if not np.all(np.isfinite(raw)):
             raise FloatingPointError(f"simulation diverged at t = {self.time_s:.3f} s")
-        self.sensor.update(raw, self._l5.R)
+        self.sensor.update(raw, self._sensor.R)
         self.time_s += self.control_period_s
         self.steps += 1
         self._gt = None
@@ -447,7 +473,12 @@ class SnapWorld:
         return self._raw_period - self.sensor.offset
 
     def sensor_pose_world(self) -> Pose:
-        """Pose of the sensor frame r_wrist_ft in W (from the kinematic arm)."""
+        """Pose of the sensor frame r_wrist_ft in W: the flange, i.e. RARM_LINK5 displaced by
+        the wrist compliance (< 1 mm, < 1 deg in normal use)."""
+        return Pose(self._sensor.R.copy(), self._sensor.p.copy())
+
+    def wrist_link_pose_world(self) -> Pose:
+        """Pose of RARM_LINK5 in W from the kinematic arm (no compliance)."""
         return Pose(self._l5.R.copy(), self._l5.p.copy())
 
     def tcp_pose_world(self) -> Pose:
@@ -466,9 +497,12 @@ class SnapWorld:
                             physicsClientId=self.cid)
         return Pose.from_pos_quat(st[4], st[5])
 
-    def wrist_deflection_m(self) -> float:
-        """Compression of the wrist compliance along RARM_LINK5 +x (m)."""
-        return p.getJointState(self.hand, self.wrist_joint, physicsClientId=self.cid)[0]
+    def wrist_deflection(self) -> np.ndarray:
+        """Wrist compliance deflection in RARM_LINK5 axes: (x, y, z) in m, then (rx, ry, rz) in
+        rad for the "6dof" mount (only x for "axial"); + x = the tool pushed towards the
+        wrist."""
+        return np.array([s[0] for s in p.getJointStates(self.hand, self.wrist_joints,
+                                                         physicsClientId=self.cid)])
 
     # ------------------------------------------------------------------ pictures
     def snapshot(self, path: str | Path, size: tuple[int, int] | None = None,
