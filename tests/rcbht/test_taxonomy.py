@@ -7,6 +7,7 @@ import ast
 import csv
 import gzip
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -221,7 +222,8 @@ def check_invariants(tax: Taxonomy) -> None:
         assert tax.failed_state in (None, "Rotation", "Snap", "Mating")
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=int(os.environ.get("RCBHT_HYPOTHESIS_EXAMPLES", "80")), deadline=None,
+          derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(random_trials())
 def test_random_signals_never_crash_and_segments_tile_time(trial):
     for profile in ("rcbht-2016", "paper-2012"):
