@@ -99,6 +99,50 @@ def load_manifest(manifest: Path, split: str) -> list[TrialRecord]:
     return rows
 
 
+def _last_time(wrench: Path) -> float:
+    with wrench.open("rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        fh.seek(max(fh.tell() - 4096, 0))
+        lines = [ln for ln in fh.read().splitlines() if ln.strip()]
+    return float(lines[-1].split()[0])
+
+
+def load_sweep(folder: Path) -> list[TrialRecord]:
+    """(d) our own simulated trials: a `snapsense sweep` folder (labels.csv: trial_id,label
+    from the simulator's ground truth; manifest.csv: failed_state, deviations)."""
+    from rcbht.trial import STATE_FILES, WRENCH_FILES, read_state_times
+
+    folder = Path(folder)
+    labels_csv = folder / "labels.csv"
+    if not labels_csv.is_file():
+        raise FileNotFoundError(f"{labels_csv}: no labels.csv (a snapsense sweep folder?)")
+    extra: dict[str, dict] = {}
+    if (folder / "manifest.csv").is_file():
+        with (folder / "manifest.csv").open(newline="") as handle:
+            extra = {r["trial_id"]: r for r in csv.DictReader(handle)}
+    rows = []
+    with labels_csv.open(newline="") as handle:
+        for r in csv.DictReader(handle):
+            tdir = folder / r["trial_id"]
+            wrench = next((tdir / n for n in WRENCH_FILES["R"] if (tdir / n).is_file()), None)
+            state = next((tdir / n for n in STATE_FILES["R"] if (tdir / n).is_file()), None)
+            if wrench is None:
+                continue
+            n_times = len(read_state_times(state)[0]) if state is not None else 0
+            e = extra.get(r["trial_id"], {})
+            fs = e.get("failed_state", "") or ""
+            rows.append(TrialRecord(
+                trial_id=r["trial_id"], split=f"sweep:{folder.name}", source="snapsense sweep",
+                label=parse_label(r["label"]), path=tdir, t_last=_last_time(wrench),
+                n_state_times=n_times,
+                failed_state=fs if fs in ("Rotation", "Snap", "Mating") else
+                FAILED_STATE_MAP.get(fs),
+                deviation=(e.get("dx_m", ""), e.get("dy_m", ""), e.get("dyaw_rad", "")),
+            ))
+    assign_groups(rows)
+    return rows
+
+
 def load_split(data_root: Path, split: str) -> list[TrialRecord]:
     return load_manifest(Path(data_root) / split / "manifest.csv", split)
 
@@ -448,8 +492,7 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
     extractor = SnapVerifier(**config.verifier_params)._extractor()
     records = {s: load_split(data_root, s) for s in splits}
     for sweep in sweeps:
-        records[f"sweep:{Path(sweep).name}"] = load_manifest(Path(sweep) / "manifest.csv",
-                                                             f"sweep:{Path(sweep).name}")
+        records[f"sweep:{Path(sweep).name}"] = load_sweep(Path(sweep))
     report: dict = {"config": {**config.__dict__, "variants": list(config.variants)},
                     "splits": {}, "cross_domain": {}, "errors": {}}
     cache: dict[tuple[str, str], VariantFeatures] = {}
