@@ -27,7 +27,7 @@ from rcbht.profiles import AXES, GradientThresholds, PrimitiveParams, Profile
 STAT_COLUMNS = ("dAvg", "dMax", "dMin", "dStart", "dFinish", "dGradient", "dLabel")
 _AVG, _MAX, _MIN, _START, _FINISH, _GRAD, _LABEL = range(7)
 _AMBIGUITY = 1e-8  # relative band around a threshold inside which a decision is recomputed
-_MAX_BLOCKS = 32  # windows up to this many blocks are decided in the vectorised pass
+_MAX_BLOCKS = 20  # windows up to this many blocks are decided in the vectorised pass
 
 
 class PrimitiveError(ValueError):
@@ -248,47 +248,57 @@ def _block_stats(t: np.ndarray, y: np.ndarray, w: int, nb: int):
 
 
 def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams) -> _Windows:
+    """Windows [w·a, w·(a+k)] for every start block a and k = 1..K blocks, all axes: block
+    statistics merged step by step (Chan et al.'s pairwise update, stable), then decided."""
     w = params.window_length
     n = t.shape[0]
     naxes = y.shape[0]
     nb = (n - 1) // w
     kmax = max(1, min(_MAX_BLOCKS, nb))
     shape = (naxes, nb, kmax)
-    decision = np.full(shape, 2, dtype=np.int8)
-    slope = np.full(shape, np.nan)
-    icpt = np.full(shape, np.nan)
     if nb == 0:
-        return _Windows(decision, slope, icpt)
-    bs = _block_stats(t, y, w, nb)
-    _, bmt, bmy, bmtt, bmty, bmyy = bs
+        return _Windows(np.full(shape, 2, dtype=np.int8), np.full(shape, np.nan),
+                        np.full(shape, np.nan))
+    _, bmt, bmy, bmtt, bmty, bmyy = _block_stats(t, y, w, nb)
+    nB = float(w)
+    # running statistics per start, columns = number of blocks merged
+    mt = np.full((nb, kmax), np.nan)
+    mtt = np.full((nb, kmax), np.nan)
+    my = np.full(shape, np.nan)
+    mty = np.full(shape, np.nan)
+    myy = np.full(shape, np.nan)
     starts = np.arange(nb) * w
-    cn = np.ones(nb)
-    cmt = t[starts].copy()
-    cmy = y[:, starts].copy()
+    cmt = t[starts]
+    cmy = y[:, starts]
     cmtt = np.zeros(nb)
     cmty = np.zeros((naxes, nb))
     cmyy = np.zeros((naxes, nb))
+    na = 1.0
     for k in range(1, kmax + 1):
         m = nb - k + 1  # starts a = 0..m-1 have block a+k-1
-        j = np.arange(k - 1, k - 1 + m)
-        nA = cn[:m]
-        nB = float(w)
-        ntot = nA + nB
-        d_t = bmt[j] - cmt[:m]
-        d_y = bmy[:, j] - cmy[:, :m]
-        f = nA * nB / ntot
-        cmt = cmt[:m] + d_t * (nB / ntot)
-        cmy = cmy[:, :m] + d_y * (nB / ntot)
-        cmtt = cmtt[:m] + bmtt[j] + d_t * d_t * f
-        cmty = cmty[:, :m] + bmty[:, j] + d_t * d_y * f
-        cmyy = cmyy[:, :m] + bmyy[:, j] + d_y * d_y * f
-        cn = ntot
-        b1 = cmty / cmtt
-        ss_resid = np.maximum(cmyy - b1 * cmty, 0.0)
-        decision[:, :m, k - 1] = _decide(cmyy, ss_resid, params)
-        slope[:, :m, k - 1] = b1
-        icpt[:, :m, k - 1] = cmy - b1 * cmt
-    return _Windows(decision, slope, icpt)
+        ntot = na + nB
+        f = na * nB / ntot
+        g = nB / ntot
+        d_t = bmt[k - 1:k - 1 + m] - cmt[:m]
+        d_y = bmy[:, k - 1:k - 1 + m] - cmy[:, :m]
+        cmt = cmt[:m] + d_t * g
+        cmy = cmy[:, :m] + d_y * g
+        cmtt = cmtt[:m] + bmtt[k - 1:k - 1 + m] + d_t * d_t * f
+        d_tf = d_t * f
+        cmty = cmty[:, :m] + bmty[:, k - 1:k - 1 + m] + d_y * d_tf
+        cmyy = cmyy[:, :m] + bmyy[:, k - 1:k - 1 + m] + d_y * d_y * f
+        na = ntot
+        mt[:m, k - 1] = cmt
+        mtt[:m, k - 1] = cmtt
+        my[:, :m, k - 1] = cmy
+        mty[:, :m, k - 1] = cmty
+        myy[:, :m, k - 1] = cmyy
+    with np.errstate(invalid="ignore"):
+        b1 = mty / mtt
+        ss_resid = np.maximum(myy - b1 * mty, 0.0)
+        decision = _decide(myy, ss_resid, params)
+        icpt = my - b1 * mt
+    return _Windows(decision, b1, icpt)
 
 
 # --------------------------------------------------------------------------------------------
