@@ -12,6 +12,10 @@ hulls on child links are inflated by 1 mm, seams cost sharpness, contact points 
   face at the bow's apex X = +22.5, so the pivot edge is a straight line;
 - the domed top plate, holes, ribs, bosses, notches and feet are left out (the feet are merged
   into the floor); the cover is a solid shell box above the skirt (nothing reaches inside it);
+- the end-wall tops are 0.05 mm below the rim, so the cover seats on the two long rims
+  (8 contact points instead of 16: a statically determinate seat that the solver resolves
+  faster and without spurious moments; the real lip "seats on either the rim or the rebate
+  floor", parts.md 4.3);
 - the lip is kept (it locates the cover in the rebate and jams on the rim when misaligned),
   made at most rebate width - 0.1 mm thick so that it fits the straightened far rebate;
 - each hook is a rigid head on a radial slide with the effective spring k_eff = 13.9 N/mm of
@@ -96,6 +100,7 @@ class CoverTrayParams:
     lip_thickness_mm: float = 0.8
     lip_clearance_mm: float = 0.1
     lip: bool = True                       # False: no lip (cheaper contacts, no lip jams)
+    end_wall_relief_mm: float = 0.05       # end-wall tops below the rim: seat on 2 rims only
     cover_mass_kg: float = 7.5e-3          # hiro.md 4 (PC/ABS mesh integral)
     cover_com_mm: tuple[float, float, float] = (-0.16, -2.81, 4.38)
     cover_inertia_kgm2: tuple[float, float, float] = (3.58e-6, 1.51e-6, 5.00e-6)
@@ -244,8 +249,9 @@ class CoverTrayParams:
                 boxes.append(_box(x_out, x_back, y - w2, y + w2, zp, zl))       # pocket back
                 boxes.append(_box(x_out, x_in, y - w2, y + w2, zf, zp))         # below pocket
         iy0, iy1 = self.inner_y_mm
-        boxes.append(_box(self.inner_near_x_mm, self.inner_far_x_mm, y0, iy0, zf, 0.0))
-        boxes.append(_box(self.inner_near_x_mm, self.inner_far_x_mm, iy1, y1, zf, 0.0))
+        ze = -self.end_wall_relief_mm
+        boxes.append(_box(self.inner_near_x_mm, self.inner_far_x_mm, y0, iy0, zf, ze))
+        boxes.append(_box(self.inner_near_x_mm, self.inner_far_x_mm, iy1, y1, zf, ze))
         return boxes
 
     def seat_gap_tolerance_m(self) -> float:

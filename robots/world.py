@@ -237,14 +237,12 @@ class SnapWorld:
                      for j in range(self.flange_link, nj))
         ks = [c.wrist_stiffness_N_per_m]
         cs = [2 * c.wrist_damping_ratio * math.sqrt(c.wrist_stiffness_N_per_m * m_dist)]
-        self.k_wrist, self.c_wrist_all = np.array(ks), np.array(cs)
-        self.c_wrist = cs[0]
+        self.k_wrist, self.c_wrist = ks[0], cs[0]
         self.con = p.createConstraint(self.hand, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
                                       list(l5.p), [0, 0, 0, 1], list(l5.quat()),
                                       physicsClientId=cid)
         p.changeConstraint(self.con, maxForce=c.constraint_max_force_N, physicsClientId=cid)
         self._spring_joints = self.wrist_joints + self.hook_joints
-        self._n_wrist = len(self.wrist_joints)
         self._raw_period = np.zeros((self.n_sub, 6))
         # PyBullet reports a joint's reaction moment about the child link's CoM (its inertial
         # frame), in the child link's axes (measured: test_free_hanging_tool_reads_its_weight)
@@ -369,8 +367,8 @@ class SnapWorld:
         sensor wrench (pivot sign, sensor frame) over the period: the sensor's own averaging
         over the control period (a 200 Hz sample of a 1 kHz stream without aliasing)."""
         cid, hand = self.cid, self.hand
-        k_w, c_w = self.k_wrist.tolist(), self.c_wrist_all.tolist()
-        nw = self._n_wrist
+        k_w, c_w = self.k_wrist, self.c_wrist
+        nw = 1
         k_h = self.k_hook
         floor = 1e-5 * k_h * (1e-3 if self.parts.hook.joint == "slide" else 1e-2)
         nh = self._n_hooks
@@ -396,7 +394,7 @@ class SnapWorld:
                                jointChildFrameOrientation=qi.tolist(), maxForce=maxf,
                                physicsClientId=cid)
             st = p.getJointStates(hand, self._spring_joints, physicsClientId=cid)
-            fw = [-kw * s[0] - cw * s[1] for kw, cw, s in zip(k_w, c_w, st[:nw])]
+            fw = [-k_w * st[0][0] - c_w * st[0][1]]
             if explicit:   # wrist and hook springs as joint forces, one call
                 p.setJointMotorControlArray(
                     hand, self._spring_joints, p.TORQUE_CONTROL,
