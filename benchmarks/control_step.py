@@ -5,8 +5,11 @@ Both sides do the same work per step: forward kinematics and Jacobians at q, the
 next step and velocity limits, one QP solve, integration. controlbasis uses
 `subject_to(posture, pose, mode="task")` through `QPResolver(skip_feasible=False)` (a QP is
 solved every step); pink uses FrameTask + PostureTask with its default configuration and
-velocity limits through `solve_ik`. The four variants run interleaved in one loop (same
-process, same targets), 2000 timed steps after 200 warm-up steps. Prints one JSON line.
+velocity limits through `solve_ik`. The four variants run in one process and one loop over
+the same target sequence, round-robin in blocks of 50 steps (so that a slow phase of this
+shared machine hits all of them alike, while each block runs with its own data in cache),
+2000 timed steps each after 200 warm-up steps. Wall-clock times (perf_counter) are the
+reported keys; `*_cpu_median_us` give the thread CPU time. Prints one JSON line.
 
     pip install '.[bench]' && python benchmarks/control_step.py
 """
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -95,6 +99,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--warmup", type=int, default=200)
+    parser.add_argument("--block", type=int, default=50)
     args = parser.parse_args()
 
     variants = {
@@ -106,20 +111,25 @@ def main() -> None:
     model = variants["ours_osqp"].model
     model.update(HOME)
     T0 = model.frame_pose(FRAME)
+    total = args.warmup + args.steps
+    targets = [target_at(T0, k) for k in range(total)]
     times = {name: [] for name in variants}
-    for k in range(args.warmup + args.steps):
-        target = target_at(T0, k)
+    cpu = {name: [] for name in variants}
+    for start in range(0, total, args.block):
         for name, variant in variants.items():
-            t0 = time.perf_counter_ns()
-            variant.step(target)
-            dt_ns = time.perf_counter_ns() - t0
-            if k >= args.warmup:
-                times[name].append(dt_ns / 1e3)
+            for k in range(start, min(start + args.block, total)):
+                c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
+                variant.step(targets[k])
+                t1, c1 = time.perf_counter_ns(), time.thread_time_ns()
+                if k >= args.warmup:
+                    times[name].append((t1 - t0) / 1e3)
+                    cpu[name].append((c1 - c0) / 1e3)
     out: dict[str, object] = {"robot": "panda (7 arm joints)", "steps": args.steps}
     for name, t in times.items():
         arr = np.array(t)
         out[f"{name}_median_us"] = round(float(np.median(arr)), 1)
         out[f"{name}_p99_us"] = round(float(np.percentile(arr, 99)), 1)
+        out[f"{name}_cpu_median_us"] = round(float(np.median(cpu[name])), 1)
     for solver in ("daqp", "osqp"):
         for stat, suffix in (("median", ""), ("p99", "_p99")):
             ours, pink = out[f"ours_{solver}_{stat}_us"], out[f"pink_{solver}_{stat}_us"]
@@ -136,6 +146,7 @@ def main() -> None:
             1e3 * float(np.linalg.norm(T.translation - final.translation)), 3
         )
     out["python"] = platform.python_version()
+    out["load_average_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(out))
 
 

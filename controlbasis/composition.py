@@ -61,9 +61,11 @@ class Compound:
     def evaluate(self, dt: float = 0.005) -> ControlCommand:
         dom = self.dominant.evaluate(dt)
         sub = self.subordinate.evaluate(dt)
-        # N = I - B^T B with B orthonormal rows: applied without forming N
-        B = dom.task_basis if self.mode == "task" else dom.update_rows
-        projected = sub.dq - B.T @ (B @ sub.dq) if B.shape[0] else sub.dq
+        if self.mode == "task":
+            projected = dom.project_nullspace(sub.dq)
+        else:  # N = I - U^T U with U orthonormal rows, applied without forming N
+            U = dom.update_rows
+            projected = sub.dq - U.T @ (U @ sub.dq) if U.shape[0] else sub.dq
         dq = dom.dq + projected  # finite: members never emit NaN
         levels = dom.levels + [(A, A @ dq) for A, _ in sub.levels]
         states = {**dom.states, **sub.states}

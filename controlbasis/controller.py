@@ -17,6 +17,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
+from scipy.linalg import lapack
 
 from controlbasis.effector import Effector
 from controlbasis.linalg import all_finite, row_basis, svd_thin
@@ -54,7 +55,7 @@ class ControlCommand:
     """
 
     __slots__ = ("dq", "state", "states", "levels", "value", "error", "gradient",
-                 "_task_rows", "_update_rows", "_task_basis")
+                 "_task_rows", "_update_rows", "_task_basis", "_gram")
 
     def __init__(
         self,
@@ -68,12 +69,14 @@ class ControlCommand:
         error: np.ndarray | None = None,
         gradient: np.ndarray | None = None,
         task_basis: np.ndarray | Callable[[], np.ndarray] | None = None,
+        gram: tuple[np.ndarray, np.ndarray] | None = None,
     ):
         self.dq, self.state, self.states = dq, state, states
         self.levels = [] if levels is None else levels
         self.value, self.error, self.gradient = value, error, gradient
         self._task_rows, self._update_rows = task_rows, update_rows
         self._task_basis = task_basis
+        self._gram = gram  # (J, J J^T) of a primitive: projections by Cholesky, no SVD
 
     @property
     def task_rows(self) -> np.ndarray:
@@ -95,6 +98,23 @@ class ControlCommand:
         elif callable(self._task_basis):
             self._task_basis = self._task_basis()
         return self._task_basis
+
+    def project_nullspace(self, v: np.ndarray) -> np.ndarray:
+        """(I - A^+ A) v for A = `task_rows`: v without its components in the task row space."""
+        if self._gram is not None:
+            J, gram = self._gram
+            if not isinstance(gram, tuple):  # first use: factorise J J^T (undamped)
+                L, info = lapack.dpotrf(gram, lower=1)
+                d = L.diagonal()
+                # well conditioned: Cholesky is exact to ~cond * eps; otherwise use the SVD
+                ok = info == 0 and d.min() > 1e-3 * d.max()
+                gram = (L,) if ok else None
+                self._gram = None if gram is None else (J, gram)
+            if gram is not None:
+                y, _ = lapack.dpotrs(gram[0], J @ v, lower=1)
+                return v - J.T @ y
+        B = self.task_basis
+        return v - B.T @ (B @ v) if B.shape[0] else v
 
     def __repr__(self) -> str:
         return f"ControlCommand(state={self.state!r}, dq={np.array2string(self.dq, precision=4)})"
@@ -163,6 +183,7 @@ class Controller:
         all_cols = np.array_equal(effector.v_indices, np.arange(nv))
         self._columns = None if all_cols else effector.v_indices
         self._damping2 = self.damping**2
+        self._damping_eye: dict[int, np.ndarray] = {}
         self.tol_value, self.tol_rate = float(tol_value), float(tol_rate)
         frame = getattr(sensor, "frame", effector.name)
         self.name = name or f"{type(potential).__name__.removesuffix('Potential').lower()}@{frame}"
@@ -212,14 +233,11 @@ class Controller:
             self._previous_value = None
             return self._idle(State.UNDEFINED)
         step = self.gain * pv.gradient
-        basis = None
+        gram = None
         if self.mapping == "transpose":
             dq = -(J.T @ step)
         else:
-            # one SVD gives the damped pseudo-inverse and the task row space (for projections)
-            u, s, vt = svd_thin(J)
-            dq = -(vt.T @ ((s / (s * s + self._damping2)) * (u.T @ step)))
-            basis = vt[s > 1e-10 * s[0]] if s.size and s[0] > 0 else vt[:0]
+            dq, gram = self._damped_pinv_step(J, step)
         if not all_finite(dq):
             dq = np.zeros(self.effector.size)
         state = self._state(pv.value, dt)
@@ -233,8 +251,26 @@ class Controller:
             value=pv.value,
             error=pv.error,
             gradient=pv.gradient,
-            task_basis=basis,
+            gram=gram,
         )
+
+    def _damped_pinv_step(self, J: np.ndarray, step: np.ndarray):
+        """-J^T (J J^T + damping^2 I)^-1 step by Cholesky; SVD when that fails (rank loss)."""
+        JJt = J @ J.T
+        m = JJt.shape[0]
+        if self._damping2 > 0:
+            damp = self._damping_eye.get(m)
+            if damp is None:
+                damp = self._damping_eye[m] = self._damping2 * np.eye(m)
+            L, info = lapack.dpotrf(JJt + damp, lower=1)
+            if info == 0:
+                y, info = lapack.dpotrs(L, step, lower=1)
+                if info == 0:
+                    return -(J.T @ y), (J, JJt)
+        u, s, vt = svd_thin(J)
+        s0 = s[0] if s.size else 0.0
+        inv = np.where(s > 1e-12 * s0, s / (s * s + self._damping2 + (s == 0)), 0.0)
+        return -(vt.T @ (inv * (u.T @ step))), (J, JJt)
 
     def _state(self, value: float, dt: float) -> State:
         prev, self._previous_value = self._previous_value, value

@@ -190,7 +190,7 @@ class PosePotential(Potential):
 
     def evaluate_with_jacobian(self, sensor, measurement, reference):
         R = measurement.rotation
-        R_err = reference.rotation.T @ R
+        R_err = reference.rotation.T @ R  # SE3.rotation returns a copy; .T is free
         e = np.empty(6)
         e[:3] = measurement.translation - reference.translation
         e[3:] = pin.log3(R_err)

@@ -94,7 +94,7 @@ class QPResolver:
         level_ratio: float = 1e-3,
         regularization: float = 1e-6,
         skip_feasible: bool = True,
-        eps: float = 1e-7,
+        eps: float = 1e-6,
     ):
         if not dt > 0:
             raise ValueError(f"dt: must be > 0 s, got {dt}")
@@ -122,6 +122,11 @@ class QPResolver:
         self._osqp = None
         self._eye = np.eye(n)
         self._inv_dt = 1.0 / self.dt
+        # limits pre-divided by dt (the effector's limits are fixed at construction)
+        self._neg_vmax = -effector.velocity_limit
+        with np.errstate(invalid="ignore"):
+            self._lower_dt = effector.position_lower * self._inv_dt
+            self._upper_dt = effector.position_upper * self._inv_dt
         self._daqp_sense = np.zeros(n, dtype=np.int32)
         self._daqp_A = np.zeros((0, n))
 
@@ -141,13 +146,13 @@ class QPResolver:
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
         """Velocity bounds (lower, upper), rad/s, for the next step from `q`; and a note."""
         eff = self.effector
-        pos = eff.positions(q)
-        vmax = eff.velocity_limit
-        lo = np.maximum(-vmax, (eff.position_lower - pos) * self._inv_dt)
-        hi = np.minimum(vmax, (eff.position_upper - pos) * self._inv_dt)
+        pos_dt = eff.positions(q) * self._inv_dt
+        lo = np.maximum(self._neg_vmax, self._lower_dt - pos_dt)
+        hi = np.minimum(eff.velocity_limit, self._upper_dt - pos_dt)
         note = ""
         bad = lo > hi
         if bad.any():
+            pos, vmax = eff.positions(q), eff.velocity_limit
             # already further outside a limit than one step can fix: go back at full speed
             above = bad & (pos > eff.position_upper)
             below = bad & ~above
@@ -190,11 +195,12 @@ class QPResolver:
         c = None
         for A, b in command.levels:
             if A.shape[0]:
+                wAt = w * A.T
                 if P is None:
-                    P, c = (w * A.T) @ A, (-w * A.T) @ b
+                    P, c = wAt @ A, -(wAt @ b)
                 else:
-                    P += (w * A.T) @ A
-                    c -= (w * A.T) @ b
+                    P += wAt @ A
+                    c -= wAt @ b
             w *= self.level_ratio
         # the full command is the last, weakest level (it fixes what the levels leave free),
         # plus the regularisation, both pulling towards dq_cmd
@@ -285,14 +291,14 @@ def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-5):
     the nullspace of the ones before (exact task priority), the last level being dq_cmd.
     Returns None when the result leaves the bounds (then the weighted solution is used).
     """
+    if (dq_cmd >= lo).all() and (dq_cmd <= hi).all():
+        # the unconstrained optimum (every level exact) is feasible, hence optimal
+        return dq_cmd
     at_lo = x <= lo + tol
-    at_hi = x >= hi - tol
+    at_hi = (x >= hi - tol) & ~at_lo
     fixed = at_lo | at_hi
     if not fixed.any():
-        # no bound active: the optimum is the unconstrained one, where every level is exact
-        feasible = (dq_cmd >= lo - 1e-9).all() and (dq_cmd <= hi + 1e-9).all()
-        return dq_cmd if feasible else None
-    at_hi &= ~at_lo
+        return None  # the solver saw no active bound although dq_cmd violates one
     z = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
     free = ~fixed
     nf = int(free.sum())
