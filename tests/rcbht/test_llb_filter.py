@@ -96,3 +96,25 @@ def test_beliefs_sum_to_one_never_nan(seed, zero_var):
         assert np.all(np.isfinite(bel))
         np.testing.assert_allclose(bel.sum(axis=-1), 1.0)
         assert valid.dtype == bool
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 400))
+def test_vectorised_paper_filter_equals_the_per_step_functions(seed, k):
+    """run_paper (chunked, all axes at once) = a loop of step_paper + the belief floor."""
+    rng = np.random.default_rng(seed)
+    counts = rng.integers(0, 4, (6, 6, 6)) + 7 * np.eye(6)
+    trans = counts / counts.sum(axis=(1, 2), keepdims=True)
+    prior = rng.random((6, 6)) * (rng.random((6, 6)) > 0.3) + 1e-3
+    mean, var = rng.random((6, 6)) * 2, rng.random((6, 6)) * 0.1
+    z = np.cumsum(rng.random((k, 6)) * 0.01, axis=0)
+    observed = rng.random((k, 6)) > 0.1
+    fast, valid = F.run_paper(trans, prior, mean, var, z, observed, 2.5e-5)
+    bel = F.normalize(prior)[0]
+    for i in range(k):
+        ll = F.gaussian_log_density(z[i], mean, var, 2.5e-5)
+        ll = np.where(observed[i][:, None], ll, 0.0)
+        bel, _ = F.step_paper(bel, trans, ll)
+        bel = np.maximum(bel, F.BELIEF_FLOOR)
+        np.testing.assert_allclose(fast[i], bel, atol=1e-9)
+    assert valid.all()
