@@ -96,3 +96,15 @@ def test_unknown_robot_name_is_a_clear_error():
         hiro.robot_urdf_path("kuka")
     with pytest.raises(ValueError, match="rarm_j5"):
         hiro.hiro_urdf_path("nextage")
+
+
+def test_loads_through_controlbasis_robot_model():
+    """The pivot engineer's path: controlbasis.RobotModel on our URDF, right arm only."""
+    from controlbasis.model import RobotModel
+    locked = {n: float(hiro.Q_INIT[k]) for k, n in enumerate(hiro.JOINT_NAMES)
+              if n not in hiro.RARM_JOINT_NAMES}
+    rm = RobotModel.from_urdf(hiro.hiro_urdf_path(), locked_joints=locked)
+    assert rm.nq == 6 and set(rm.joint_names) == set(hiro.RARM_JOINT_NAMES)
+    rm.update(rm.configuration(dict(zip(hiro.RARM_JOINT_NAMES, hiro.Q_INIT[3:9], strict=True))))
+    assert np.allclose(rm.frame_position(hiro.R_TOOL_FRAME), (0.31901, -0.17358, 0.05624),
+                       atol=1e-5)
