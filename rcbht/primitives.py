@@ -415,37 +415,44 @@ def _polyfit_windows(t: np.ndarray, y2: np.ndarray, axes: np.ndarray, starts: np
     batched per window length: NumPy's stacked Householder QR and matrix products give the same
     bits as the per-window LAPACK calls (checked on the shared data), the column pivoting of
     ``dgeqp3`` is reproduced by ordering the columns by their norms (near-ties per window)."""
-    slopes = np.empty(starts.shape[0])
-    icpts = np.empty(starts.shape[0])
+    count = starts.shape[0]
     lengths = ends - starts + 1
-    for m in np.unique(lengths).tolist():
-        sel = np.flatnonzero(lengths == m)
+    qty = np.zeros((count, 2))  # Qᵀy
+    r_all = np.ones((count, 2, 2))
+    swap = np.zeros(count, dtype=bool)
+    scalar: list[int] = []  # windows fitted one by one (one sample; pivot near-ties)
+    order = np.argsort(lengths, kind="stable")
+    bounds = np.flatnonzero(np.diff(lengths[order])) + 1
+    for sel in np.split(order, bounds):
+        m = int(lengths[sel[0]])
         if m < 2:
-            for i in sel.tolist():
-                s0 = int(starts[i])
-                slopes[i], icpts[i] = polyfit_octave(t[s0:s0 + 1], y2[axes[i], s0:s0 + 1])
+            scalar.extend(sel.tolist())
             continue
         idx = starts[sel][:, None] + np.arange(m)
         tw = t[idx]
-        yw = np.ascontiguousarray(y2[axes[sel][:, None], idx])
         norm_t = np.sqrt(np.einsum("ij,ij->i", tw, tw))
         root_m = math.sqrt(m)
-        near = np.abs(norm_t - root_m) <= 1e-12 * root_m
-        swap = norm_t < root_m  # dgeqp3 puts the column with the larger norm first
+        sw = norm_t < root_m  # dgeqp3 puts the column with the larger norm first
         v = np.empty((sel.shape[0], m, 2))
-        v[:, :, 0] = np.where(swap[:, None], 1.0, tw)
-        v[:, :, 1] = np.where(swap[:, None], tw, 1.0)
+        v[:, :, 0] = tw
+        v[:, :, 1] = 1.0
+        if sw.any():
+            v[sw] = v[sw][:, :, ::-1]
+            swap[sel[sw]] = True
         q, r = np.linalg.qr(v)
-        qt = np.ascontiguousarray(np.swapaxes(q, 1, 2))
-        b = np.matmul(qt, yw[:, :, None])[:, :, 0]
-        x2 = b[:, 1] / r[:, 1, 1]
-        x1 = _fma_many(-r[:, 0, 1], x2, b[:, 0]) / r[:, 0, 0]
-        slopes[sel] = np.where(swap, x2, x1)
-        icpts[sel] = np.where(swap, x1, x2)
-        for j in np.flatnonzero(near).tolist():
-            i = int(sel[j])
-            s0, e0 = int(starts[i]), int(ends[i])
-            slopes[i], icpts[i] = polyfit_octave(t[s0:e0 + 1], y2[axes[i], s0:e0 + 1])
+        yw = y2[axes[sel][:, None], idx]
+        qty[sel] = np.matmul(np.ascontiguousarray(np.swapaxes(q, 1, 2)), yw[:, :, None])[:, :, 0]
+        r_all[sel] = r
+        near = np.abs(norm_t - root_m) <= 1e-12 * root_m
+        if near.any():
+            scalar.extend(sel[near].tolist())
+    x2 = qty[:, 1] / r_all[:, 1, 1]
+    x1 = _fma_many(-r_all[:, 0, 1], x2, qty[:, 0]) / r_all[:, 0, 0]
+    slopes = np.where(swap, x2, x1)
+    icpts = np.where(swap, x1, x2)
+    for i in scalar:
+        s0, e0 = int(starts[i]), int(ends[i])
+        slopes[i], icpts[i] = polyfit_octave(t[s0:e0 + 1], y2[axes[i], s0:e0 + 1])
     return slopes, icpts
 
 
