@@ -54,8 +54,9 @@ def _median_ms(times_s: list[float]) -> float:
     return round(1000.0 * statistics.median(times_s), 3)
 
 
-def bench_layers(trials: list[Trial], repeats: int = 1) -> dict:
-    """``analyze`` per trial (best of ``repeats``)."""
+def bench_layers(trials: list[Trial], repeats: int = 3) -> dict:
+    """``analyze`` per trial, best of ``repeats`` (robust to other load on a shared machine);
+    ``trials_per_s`` counts every repeat."""
     profile = get_profile("rcbht-2016")
     analyze(trials[0], profile)  # warm-up (imports, caches)
     per_trial, sizes = [], []
