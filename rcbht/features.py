@@ -218,13 +218,13 @@ _TRIAL_FEATURES: tuple[FeatureSpec, ...] = (
 )
 
 PRCBHT_STATE_FEATURES: tuple[FeatureSpec, ...] = (
-    FeatureSpec("{state}.prcbht_belief_mean",
-                "mean pRCBHT HLB belief over the capped window (Rotation..Mating)", "1",
-                "prcbht"),
-    FeatureSpec("{state}.prcbht_belief_max",
-                "max pRCBHT HLB belief over the capped window", "1", "prcbht"),
+    FeatureSpec("{state}.prcbht_belief",
+                "the pRCBHT's success belief of the state: its SVL statistic of the HLB belief"
+                " over the state's transitional window (Rotation, Snap, Mating; 0 if unreached);"
+                " out-of-fold for training trials", "1", "prcbht"),
     FeatureSpec("{state}.prcbht_svl_pass",
-                "1 if the pRCBHT's Snap Verification Layer passes this state", "1", "prcbht"),
+                "1 if that belief reaches the pRCBHT's SVL threshold of the state", "1",
+                "prcbht"),
 )
 
 

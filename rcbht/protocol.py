@@ -36,6 +36,7 @@ from rcbht.verifier import SnapVerifier, parse_label
 
 SPLITS = ("hiro_sim", "real_hiro")
 VARIANTS = ("full", "no_state_features", "mating_cut", "equal_length")
+OPTIONAL_VARIANTS = ("prcbht_features",)  # verifier + the pRCBHT feature group (slow)
 FAILED_STATE_MAP = {"1 Approach": "Rotation", "2 Rotation": "Rotation",
                     "3 Insertion(Snap)": "Snap"}
 
@@ -253,6 +254,7 @@ class VariantFeatures:
     errors: dict[str, str] = field(default_factory=dict)
     lengths_s: np.ndarray | None = None
     llb_trials: list = field(default_factory=list)  # rcbht.state_llbs.LLBTrial or None
+    matrices: list = field(default_factory=list)  # TaxonomyMatrices or None
 
 
 def compute_features(records: Sequence[TrialRecord], variant: str, source: MatrixSource,
@@ -264,6 +266,7 @@ def compute_features(records: Sequence[TrialRecord], variant: str, source: Matri
     lengths = np.zeros(len(records))
     errors: dict[str, str] = {}
     llb_trials: list = []
+    mats: list = []
     iterator: Sequence = records
     if progress:
         from tqdm import tqdm
@@ -279,10 +282,13 @@ def compute_features(records: Sequence[TrialRecord], variant: str, source: Matri
                 prefix[n][i] = extractor.transform_states(m, n)
             ok[i] = True
             llb_trials.append(_llb_trial(m, times, cut))
+            mats.append(replace(m, state_times_s=np.asarray(times, float), t_end_s=cut,
+                                name=rec.trial_id))
         except Exception as exc:  # noqa: BLE001 - any defect makes this trial unverifiable
             errors[rec.trial_id] = f"{type(exc).__name__}: {exc}".splitlines()[0]
             llb_trials.append(None)
-    return VariantFeatures(prefix, ok, errors, lengths, llb_trials)
+            mats.append(None)
+    return VariantFeatures(prefix, ok, errors, lengths, llb_trials, mats)
 
 
 def _llb_trial(m: TaxonomyMatrices, times: Sequence[float], t_end: float):
@@ -397,6 +403,22 @@ def _fit_predict_verifier(params: Mapping, feats: VariantFeatures, y, groups, tr
     return proba, beliefs, verifier.threshold_
 
 
+def _fit_predict_with_prcbht(params: Mapping, profile: str, feats: VariantFeatures, y, groups,
+                             train, test):
+    """As `_fit_predict_verifier`, with the pRCBHT feature group (fitted inside the fold)."""
+    tr = [i for i in train if feats.ok[i]]
+    verifier = SnapVerifier(**{**params, "prcbht_profile": profile})
+    verifier.fit([feats.matrices[i] for i in tr], y[tr], groups[tr])
+    proba = np.zeros(len(test))
+    beliefs = np.zeros((len(test), 3))
+    okt = [j for j, i in enumerate(test) if feats.ok[i]]
+    if okt:
+        prefix = verifier.prefix_features([feats.matrices[test[j]] for j in okt])
+        proba[okt] = verifier.predict_proba_features(prefix[4])[:, 1]
+        beliefs[okt] = verifier.state_beliefs_features(prefix)
+    return proba, beliefs, verifier.threshold_
+
+
 def _length_only(lengths, y, train, test) -> np.ndarray:
     from sklearn.linear_model import LogisticRegression
 
@@ -498,7 +520,7 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
     cache: dict[tuple[str, str], VariantFeatures] = {}
 
     def feats_for(split: str, variant: str) -> VariantFeatures:
-        fv = "full" if variant == "no_state_features" else variant
+        fv = "full" if variant in ("no_state_features", "prcbht_features") else variant
         key = (split, fv)
         if key not in cache:
             recs = records[split]
@@ -523,7 +545,12 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
             prc = {prof: np.zeros(len(recs), int) for prof in config.prcbht_profiles}
             prc_err: dict[str, str] = {}
             for train, test in folds:
-                p, b, cut = _fit_predict_verifier(params, feats, y, groups, train, test)
+                if variant == "prcbht_features":
+                    p, b, cut = _fit_predict_with_prcbht(
+                        params, config.prcbht_profiles[0] if config.prcbht_profiles
+                        else "rcbht-2016", feats, y, groups, train, test)
+                else:
+                    p, b, cut = _fit_predict_verifier(params, feats, y, groups, train, test)
                 proba[test], beliefs[test], cuts[test] = p, b, cut
                 length_p[test] = _length_only(feats.lengths_s, y, train, test)
                 if config.with_prcbht and variant == "full":
@@ -611,6 +638,8 @@ def report_markdown(report: Mapping) -> str:
                               "window (taxonomy re-run on the cut recording)",
                 "equal_length": f"leak control: every trial truncated to "
                                 f"{rep['equal_length_s']:g} s (the split's shortest recording)",
+                "prcbht_features": "with the pRCBHT feature group (beliefs and SVL verdicts of "
+                                   "the first --prcbht-profiles profile, fitted in each fold)",
             }[variant]
             lines += [f"*{title}*\n", HEADER]
             for name, m in vr["methods"].items():

@@ -208,6 +208,78 @@ def _calibrated(model: Mapping, calib: Sequence[float], X: np.ndarray) -> np.nda
     return _sigmoid(a * score_raw(model, X) + b)
 
 
+# ---- the optional pRCBHT feature group ---------------------------------------------------
+
+
+def _llb_trial(m: TaxonomyMatrices):
+    from rcbht.state_llbs import LLBTrial
+
+    return LLBTrial(m.name or "trial", {a: np.asarray(v, float) for a, v in m.llbs.items()},
+                    tuple(float(v) for v in m.state_times_s), float(m.t_end_s))
+
+
+def _prcbht_fit(profile: str, mats: Sequence[TaxonomyMatrices], y: np.ndarray):
+    """A pRCBHT fitted as in its own protocol: successes whose state file has four times."""
+    from rcbht.prcbht import PRCBHT
+
+    succ = [_llb_trial(m) for m, v in zip(mats, y, strict=True)
+            if v == 1 and len(m.state_times_s) == 4]
+    if not succ:
+        raise ValueError("pRCBHT features: no training success with four state times")
+    return PRCBHT(profile).fit(succ)
+
+
+def _prcbht_block(model, mats: Sequence[TaxonomyMatrices]) -> np.ndarray:
+    """(n, 6): per verified state, the pRCBHT belief and whether it passes the SVL."""
+    rows = []
+    for m in mats:
+        beliefs = model.predict(_llb_trial(m))["beliefs"]
+        row = []
+        for state in VERIFIED_STATES:
+            b = beliefs[state]
+            row += [float(b["belief"] or 0.0), 1.0 if b["passed"] else 0.0]
+        rows.append(row)
+    return np.asarray(rows, float).reshape(len(rows), 2 * len(VERIFIED_STATES))
+
+
+def _prcbht_oof_block(profile, mats, y, groups, n_splits, seed):
+    """Out-of-fold block for the training trials, and the pRCBHT fitted on all of them."""
+    block = np.zeros((len(mats), 2 * len(VERIFIED_STATES)))
+    splits = _cv_splits(y, groups, n_splits, seed)
+    for train, test in splits:
+        model = _prcbht_fit(profile, [mats[i] for i in train], y[train])
+        block[test] = _prcbht_block(model, [mats[i] for i in test])
+    final = _prcbht_fit(profile, mats, y)
+    if not splits:
+        block = _prcbht_block(final, mats)
+    return block, final
+
+
+def _with_block(prefix: Mapping[int, np.ndarray], block: np.ndarray) -> dict[int, np.ndarray]:
+    """Append the pRCBHT block; a prefix of n states keeps the beliefs of its states only."""
+    out = {}
+    for n, X in prefix.items():
+        b = block.copy()
+        b[:, 2 * max(n - 1, 0):] = 0.0  # n=2 keeps Rotation, n=3 Rotation+Snap, n=4 all
+        out[n] = np.hstack([X, b])
+    return out
+
+
+def _prcbht_from_json(data: Mapping):
+    from rcbht.prcbht import PRCBHT
+    from rcbht.prcbht_settings import PRCBHTSettings
+    from rcbht.training import StateTables
+
+    model = PRCBHT(data["profile"], llb_source=data.get("llb_source", "taxonomy"),
+                   cv_folds=data.get("cv_folds", 5))
+    model.settings_ = PRCBHTSettings.from_json(data["settings"])
+    model.tables_ = {s: StateTables.from_json(data["tables"][s]) for s in VERIFIED_STATES}
+    model.thresholds_ = {s: float(data["thresholds"][s]) for s in VERIFIED_STATES}
+    model.training_ = data["training"]
+    model.cv_results_ = data.get("cv_results")
+    return model
+
+
 # ---- fitting -------------------------------------------------------------------------------
 
 
@@ -310,6 +382,9 @@ class SnapVerifier:
         training set's success rate, the cut that maximises balanced accuracy for calibrated
         probabilities (the classes are unbalanced: 54/13 in real_hiro).
     random_state: seed of the folds and of the trees' subsampling.
+    profile: taxonomy profile of `rcbht.taxonomy.analyze` (default rcbht-2016).
+    prcbht_profile: None (default), or a pRCBHT profile whose per-state beliefs and SVL
+        verdicts become features (group "prcbht"; out-of-fold for the training trials).
     """
 
     def __init__(
@@ -323,6 +398,7 @@ class SnapVerifier:
         threshold: float | str = "prior",
         random_state: int = 0,
         profile: str | None = None,
+        prcbht_profile: str | None = None,
     ) -> None:
         self.model_type = model_type
         self.lr_Cs = lr_Cs
@@ -333,6 +409,7 @@ class SnapVerifier:
         self.threshold = threshold
         self.random_state = random_state
         self.profile = profile
+        self.prcbht_profile = prcbht_profile
 
     # -- helpers
     def get_params(self) -> dict:
@@ -347,13 +424,17 @@ class SnapVerifier:
             else float(self.threshold),
             "random_state": int(self.random_state),
             "profile": self.profile,
+            "prcbht_profile": self.prcbht_profile,
         }
 
     def _extractor(self) -> FeatureExtractor:
         return FeatureExtractor(caps_s={**DEFAULT_CAPS_S, **(self.caps_s or {})})
 
+    def _all_names(self) -> list[str]:
+        return feature_names(include_prcbht=self.prcbht_profile is not None)
+
     def _columns(self) -> np.ndarray:
-        names = feature_names()
+        names = self._all_names()
         keep = [self.use_state_features or feature_group(n) != "state_file" for n in names]
         return np.flatnonzero(keep)
 
@@ -373,17 +454,24 @@ class SnapVerifier:
         return cands
 
     def features(self, trials: Sequence, n_states: int = len(STATES)) -> np.ndarray:
-        """Full feature matrix (all groups, `feature_names()` order) of `trials`."""
-        fe = self._extractor()
-        rows = [fe.transform_states(trial_matrices(t, self.profile), n_states) for t in trials]
-        return np.asarray(rows, dtype=float).reshape(len(rows), -1)
+        """Full feature matrix (every group, `_all_names()` order) of `trials`."""
+        return self.prefix_features(trials, (n_states,))[n_states]
 
-    def prefix_features(self, trials: Sequence) -> dict[int, np.ndarray]:
-        """Feature matrices knowing only the first n states, n = 2, 3, 4."""
+    def _base_prefix(self, mats: Sequence[TaxonomyMatrices], ns=(2, 3, 4)):
         fe = self._extractor()
-        rows = [fe.transform_prefixes(trial_matrices(t, self.profile)) for t in trials]
-        return {n: np.asarray([r[n] for r in rows], float).reshape(len(rows), -1)
-                for n in (2, 3, 4)}
+        rows = [fe.transform_prefixes(m, ns) for m in mats]
+        return {n: np.asarray([r[n] for r in rows], float).reshape(len(rows), -1) for n in ns}
+
+    def prefix_features(self, trials: Sequence, ns=(2, 3, 4)) -> dict[int, np.ndarray]:
+        """Feature matrices knowing only the first n states, n = 2, 3, 4 (with the pRCBHT
+        group when the model uses it: it must then be fitted)."""
+        mats = [trial_matrices(t, self.profile) for t in trials]
+        prefix = self._base_prefix(mats, ns)
+        if self.prcbht_profile is None:
+            return prefix
+        if not hasattr(self, "prcbht_"):
+            raise RuntimeError("the pRCBHT feature group needs a fitted model")
+        return _with_block(prefix, _prcbht_block(_prcbht_from_json(self.prcbht_), mats))
 
     # -- fit
     def fit(self, trials: Sequence, labels: Sequence, groups: Sequence | None = None):
@@ -394,7 +482,15 @@ class SnapVerifier:
         """
         if len(trials) != len(labels):
             raise ValueError(f"{len(trials)} trials but {len(labels)} labels")
-        prefix = self.prefix_features(trials)
+        mats = [trial_matrices(t, self.profile) for t in trials]
+        prefix = self._base_prefix(mats)
+        if self.prcbht_profile is not None:
+            y = np.asarray([parse_label(v) for v in labels], dtype=int)
+            g = np.asarray(groups if groups is not None else np.arange(len(y)))
+            block, model = _prcbht_oof_block(self.prcbht_profile, mats, y, g, self.inner_folds,
+                                             self.random_state)
+            self.prcbht_ = model.to_json()
+            prefix = _with_block(prefix, block)
         return self.fit_features(prefix, labels, groups)
 
     def fit_features(
@@ -457,7 +553,7 @@ class SnapVerifier:
                 "scorer": _fit_scorer(head_cand, Xn, y, self.random_state),
                 "calibration": [float(hcal[0]), float(hcal[1])],
             }
-        names = feature_names()
+        names = self._all_names()
         self.feature_names_ = [names[i] for i in cols]
         self.columns_ = cols.tolist()
         self.n_train_ = int(len(y))
@@ -571,6 +667,7 @@ class SnapVerifier:
             "n_train": self.n_train_,
             "class_counts": self.class_counts_,
             "meta": getattr(self, "meta_", {}),
+            "prcbht": getattr(self, "prcbht_", None),
         }
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -606,8 +703,9 @@ class SnapVerifier:
             gbt_grid=tuple(tuple(g) for g in p["gbt_grid"]), inner_folds=p["inner_folds"],
             caps_s=p["caps_s"], use_state_features=p["use_state_features"],
             threshold=p["threshold"], random_state=p["random_state"], profile=p["profile"],
+            prcbht_profile=p.get("prcbht_profile"),
         )
-        names = feature_names()
+        names = model._all_names()
         if data["feature_names"] != [names[i] for i in data["columns"]]:
             raise ModelFormatError(f"{source}: feature names differ from this code's features")
         model.feature_names_ = list(data["feature_names"])
@@ -621,6 +719,10 @@ class SnapVerifier:
         model.n_train_ = data["n_train"]
         model.class_counts_ = data["class_counts"]
         model.meta_ = dict(data.get("meta", {}))
+        if model.prcbht_profile is not None:
+            if not data.get("prcbht"):
+                raise ModelFormatError(f"{source}: pRCBHT features without a pRCBHT model")
+            model.prcbht_ = data["prcbht"]
         return model
 
     @classmethod

@@ -215,7 +215,8 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
                    help="pRCBHT profiles measured beside the verifier in --protocol (default: "
                    "rcbht-2016 shipped-2012 cv; none to skip)")
     p.add_argument("--variants", nargs="+", default=None,
-                   help="--protocol variants (default: all leak controls)")
+                   help="--protocol variants: full no_state_features mating_cut equal_length "
+                   "(default: these) and prcbht_features (slow)")
     p.add_argument("--floor", type=float, nargs=2, action="append", default=[],
                    metavar=("SPLIT_INDEX", "MIN_BACC"),
                    help="exit 1 if the verifier's balanced accuracy (no_state_features "
@@ -224,6 +225,7 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
 
 def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
     from rcbht.protocol import (
+        OPTIONAL_VARIANTS,
         SPLITS,
         VARIANTS,
         ProtocolConfig,
@@ -241,9 +243,10 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
         if not (root / s / "manifest.csv").is_file():
             raise _error(f"{root / s / 'manifest.csv'}: no such manifest (--shared / --splits)")
     variants = tuple(args.variants or VARIANTS)
-    bad = [v for v in variants if v not in VARIANTS]
+    bad = [v for v in variants if v not in VARIANTS + OPTIONAL_VARIANTS]
     if bad:
-        raise _error(f"--variants: unknown {bad[0]!r}; choose from {', '.join(VARIANTS)}")
+        raise _error(f"--variants: unknown {bad[0]!r}; choose from "
+                     f"{', '.join(VARIANTS + OPTIONAL_VARIANTS)}")
     cfg = ProtocolConfig(outer_folds=args.folds, source=args.matrices, variants=variants,
                          progress=sys.stderr.isatty())
     if args.prcbht_profiles is not None:

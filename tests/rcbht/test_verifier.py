@@ -192,3 +192,16 @@ def test_cli_train_verify_round_trip_and_bad_input(synthetic, tmp_path, capsys):
     assert main(["verify", str(folder), "--model", str(model)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "R_State.dat" in err
+
+
+def test_optional_prcbht_feature_group_round_trip(synthetic, tmp_path):
+    mats = synthetic["mats"]
+    model = SnapVerifier(model_type="logistic_regression", inner_folds=4,
+                         prcbht_profile="rcbht-2016")
+    model.fit([mats[p] for p in synthetic["train"]], synthetic["labels"])
+    assert [n for n in model.feature_names_ if "prcbht" in n] == [
+        f"{s}.prcbht_{k}" for s in ("Rotation", "Snap", "Mating") for k in ("belief", "svl_pass")]
+    trials = [mats[synthetic["ok"]], mats[synthetic["jam"]]]
+    loaded = SnapVerifier.load(model.save(tmp_path / "with_prcbht.json"))
+    np.testing.assert_array_equal(model.predict_proba(trials), loaded.predict_proba(trials))
+    assert loaded.predict(trials) == ["success", "failure"]
