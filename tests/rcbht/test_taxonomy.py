@@ -269,3 +269,24 @@ def test_importing_rcbht_loads_none_of_the_other_packages():
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
                          text=True, check=True)
     assert out.stdout.strip() == "[]", out.stderr
+
+
+def test_write_taxonomy_is_atomic(tmp_path, monkeypatch):
+    import rcbht.plot
+    from rcbht.writers import write_taxonomy
+
+    tax = analyze(read_trial(FIXTURE_TRIALS[1]))
+    out = tmp_path / "res" / "trial"
+    write_taxonomy(tax, out)
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert len(before) == 3 * 6 + 2  # Segments, Composites, llBehaviors; hlBehaviors, json
+
+    def broken(*_args, **_kw):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(rcbht.plot, "plot_taxonomy", broken)
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_taxonomy(tax, out, plot=True)
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before  # the old folder is untouched
+    assert sorted(p.name for p in out.parent.iterdir()) == ["trial"]  # no temporary left
