@@ -217,7 +217,7 @@ class _WrenchPart(Potential):
         return sensor.wrench_world()[self._rows]
 
     def is_finite(self, sensor, measurement) -> bool:
-        return sensor.model.q_finite and all_finite(measurement)
+        return sensor.model.q_finite and bool(np.isfinite(measurement).all())
 
     def error(self, measurement, reference):
         return measurement - reference

@@ -38,6 +38,7 @@ class StepStatus(StrEnum):
     SOLVER_FAILED = "solver_failed"
     INFEASIBLE = "infeasible"
     INVALID_COMMAND = "invalid_command"
+    INVALID_INPUT = "invalid_input"  #: NaN/inf joint positions
 
 
 @dataclass
@@ -120,6 +121,7 @@ class QPResolver:
         self._csc_rows = rows.T[keep.T]
         self._csc_cols = cols.T[keep.T]
         self._osqp = None
+        self._last_q: np.ndarray | None = None
         self._eye = np.eye(n)
         self._inv_dt = 1.0 / self.dt
         # limits pre-divided by dt (the effector's limits are fixed at construction)
@@ -132,7 +134,18 @@ class QPResolver:
 
     # ---------------------------------------------------------------- public
     def step(self, controller: Controller | Compound, q: np.ndarray) -> StepResult:
-        """Update kinematics at `q` (full, shape (nq,)), evaluate `controller`, solve the QP."""
+        """Update kinematics at `q` (full, shape (nq,)), evaluate `controller`, solve the QP.
+
+        Returns a `StepResult`; use `result.delta_q` (per-cycle joint increment, rad, over the
+        effector's joints) or `result.q_next` (full configuration). Wrong sizes raise
+        ValueError (a programming error); everything that can happen at run time (NaN
+        sensors or joint positions, solver failure) comes back in the result instead.
+        """
+        if controller.effector is not self.effector:
+            raise ValueError(
+                f"controller: commands effector {controller.effector.name!r}, "
+                f"this QPResolver resolves {self.effector.name!r}"
+            )
         q = as_vector(q, self.model.nq, "q") if not _is_vec(q, self.model.nq) else q
         try:
             self.model.update(q)
@@ -141,6 +154,13 @@ class QPResolver:
             raise  # programming errors (wrong sizes, bad wrench source) surface at once
         except Exception as exc:  # noqa: BLE001 - the loop must keep running
             return self._fail(q, None, StepStatus.INVALID_COMMAND, f"controller raised {exc!r}")
+        if not self.model.q_finite:
+            positions = self.effector.positions(q)
+            names = self.effector.joint_names
+            bad = [names[i] for i in np.flatnonzero(~np.isfinite(positions))]
+            bad = bad or ["(joints outside the effector)"]
+            reason = f"q: non-finite joint positions: {', '.join(bad)}; holding last command"
+            return self._fail(q, command, StepStatus.INVALID_INPUT, reason)
         return self.solve(command, q)
 
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
@@ -270,13 +290,15 @@ class QPResolver:
 
     def _ok(self, q, command, dq, note, solved):
         dt = self.dt
-        return StepResult(
-            True, StepStatus.OK, note, dq, dq * dt, self.effector.apply(q, dq, dt), command, solved
-        )
+        q_next = self.effector.apply(q, dq, dt)
+        self._last_q = q_next
+        return StepResult(True, StepStatus.OK, note, dq, dq * dt, q_next, command, solved)
 
     def _fail(self, q, command, status, reason):
         n = self._n
         q_arr = np.array(q, dtype=float)
+        if not all_finite(q_arr):  # never hand NaN back: hold the last finite configuration
+            q_arr = self._last_q.copy() if self._last_q is not None else np.nan_to_num(q_arr)
         return StepResult(False, status, reason, np.zeros(n), np.zeros(n), q_arr, command, False)
 
 

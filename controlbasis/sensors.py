@@ -125,16 +125,14 @@ class WrenchSensor:
         w = self._read()
         if self.expressed_in == "world":
             return w.copy()
-        R = self.model.data.oMf[self.frame_index].rotation
-        return np.concatenate([R @ w[:3], R @ w[3:]])
+        return _rotate_wrench(self.model.data.oMf[self.frame_index].rotation, w)
 
     def wrench_sensor(self) -> np.ndarray:
         """Wrench in the sensor frame's axes, shape (6,)."""
         w = self._read()
         if self.expressed_in == "sensor":
             return w.copy()
-        R = self.model.data.oMf[self.frame_index].rotation
-        return np.concatenate([R.T @ w[:3], R.T @ w[3:]])
+        return _rotate_wrench(self.model.data.oMf[self.frame_index].rotation.T, w)
 
     def wrench(self, expressed_in: str = WORLD) -> np.ndarray:
         """Wrench at the sensor origin in the axes of `expressed_in` ("world" or a frame name)."""
@@ -143,8 +141,7 @@ class WrenchSensor:
         if expressed_in == self.frame:
             return self.wrench_sensor()
         R = self.model.data.oMf[self.model.frame_id(expressed_in)].rotation
-        w = self.wrench_world()
-        return np.concatenate([R.T @ w[:3], R.T @ w[3:]])
+        return _rotate_wrench(R.T, self.wrench_world())
 
     def jacobian(self) -> np.ndarray:
         """(6, nv) LOCAL_WORLD_ALIGNED Jacobian of the sensor frame (point of application)."""
@@ -153,3 +150,13 @@ class WrenchSensor:
 
     def __repr__(self) -> str:
         return f"WrenchSensor({self.frame!r}, expressed_in={self.expressed_in!r})"
+
+
+def _rotate_wrench(R: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """[R f; R m]; a part holding NaN/inf stays NaN (undefined) instead of mixing axes."""
+    out = np.full(6, np.nan)
+    if np.isfinite(w[:3]).all():
+        out[:3] = R @ w[:3]
+    if np.isfinite(w[3:]).all():
+        out[3:] = R @ w[3:]
+    return out

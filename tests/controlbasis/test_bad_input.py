@@ -131,3 +131,28 @@ def test_solver_trouble_is_a_typed_result(arm, monkeypatch):
     monkeypatch.setattr(qp, "_solve_qp", lambda *a: (None, "primal infeasible"))
     result = qp.step(ctrl, arm.home)
     assert result.status is StepStatus.INFEASIBLE and "infeasible" in result.reason
+
+
+def test_nan_joint_positions_give_a_typed_result_and_no_nan(arm):
+    eff = arm.effector
+    qp = QPResolver(eff)
+    pose = pose_controller(eff, arm.tip, None)
+    arm.model.update(arm.home)
+    pose.reference = arm.model.frame_pose(arm.tip)
+    good = qp.step(pose, arm.home)
+    assert good.ok
+    q_bad = arm.home.copy()
+    q_bad[1] = np.nan
+    result = qp.step(pose, q_bad)
+    assert not result.ok and result.status is StepStatus.INVALID_INPUT
+    assert eff.joint_names[1] in result.reason
+    assert result.state == "-"
+    assert not result.dq.any() and np.all(np.isfinite(result.q_next))
+    assert np.array_equal(result.q_next, good.q_next)
+
+
+def test_resolver_rejects_a_controller_of_another_effector(panda):
+    other = Effector(panda.model, ["panda_joint1", "panda_joint2"], name="shoulder")
+    ctrl = posture_controller(other, [0.0, 0.0])
+    with pytest.raises(ValueError, match="shoulder"):
+        QPResolver(panda.effector).step(ctrl, panda.home)

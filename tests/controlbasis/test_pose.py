@@ -34,3 +34,39 @@ def test_pose_reaches_target_from_20_random_starts(arm, solver):
     errors = np.array(errors)
     assert errors[:, 0].max() <= 1e-3, errors[:, 0]
     assert errors[:, 1].max() <= 1e-3, errors[:, 1]
+
+
+def test_reference_in_a_named_frame_and_joints_outside_the_effector_held():
+    from controlbasis import Effector, RobotModel
+
+    model = RobotModel.load("ur5")
+    arm = Effector(model, list(model.joint_names[:5]), name="five")  # wrist_3 held fixed
+    q = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.3])
+    model.update(q)
+    T_wb = model.frame_pose("base")  # rotated by pi about z in the URDF
+    assert not np.allclose(T_wb.rotation, np.eye(3))
+    goal_world = model.frame_position("tool0") + np.array([0.03, -0.02, 0.04])
+    goal_in_base = T_wb.actInv(goal_world)
+    from controlbasis import position_controller
+
+    ctrl = position_controller(arm, "tool0", goal_in_base, reference_frame="base")
+    qp = QPResolver(arm)
+    for _ in range(400):
+        result = qp.step(ctrl, q)
+        q = result.q_next
+    model.update(q)
+    assert np.linalg.norm(model.frame_position("tool0") - goal_world) < 1e-4
+    assert q[5] == 0.3 and result.dq.shape == (5,)
+
+
+def test_full_panda_model_keeps_fingers_fixed(panda):
+    ctrl = pose_controller(panda.effector, panda.tip)
+    panda.model.update(panda.home)
+    target = panda.model.frame_pose(panda.tip)
+    target.translation = target.translation + 0.05
+    ctrl.reference = target
+    q = panda.home.copy()
+    q[7:] = [0.02, 0.03]
+    result = QPResolver(panda.effector).step(ctrl, q)
+    assert np.array_equal(result.q_next[7:], [0.02, 0.03])
+    assert np.linalg.norm(result.dq) > 0

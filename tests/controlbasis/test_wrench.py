@@ -86,3 +86,34 @@ def test_compound_force_dominant_moment_subordinate_converges_in_both(arm, mode)
     assert _rel(w[:3], F_REF) <= 0.02
     assert _rel(w[3:], M_REF) <= 0.02
     assert result.state == "11"
+
+
+def test_disjoint_masks_make_subject_to_a_superposition(arm):
+    """pivot.md §3: force on shoulder/elbow, moment on the wrist -> u^T dq_M = 0, N dq_M = dq_M."""
+    env, sensor = _setup(arm, "sensor")
+    arm.model.update(arm.home)
+    q = arm.home.copy()
+    q[: arm.effector.size] += 0.01  # off the spring's rest pose: both errors non-zero
+    force = force_controller(arm.effector, sensor, F_REF, gain=0.05, joints=arm.shoulder_elbow)
+    moment = moment_controller(arm.effector, sensor, M_REF, gain=0.05, joints=arm.wrist_joints)
+    for mode in ("gradient", "task"):
+        arm.model.update(q)
+        dq = subject_to(moment, force, mode=mode).evaluate().dq
+        expected = force.evaluate().dq + moment.evaluate().dq
+        assert np.allclose(dq, expected, rtol=0, atol=1e-15)
+
+
+def test_original_gain_units(arm):
+    """gain=0.01 rad/(s*N*m) at dt=5 ms is the original's 5e-5 rad/(N*m) per cycle."""
+    env, sensor = _setup(arm, "sensor")
+    q = arm.home.copy()
+    q[: arm.effector.size] += 0.01
+    arm.model.update(q)
+    force = force_controller(arm.effector, sensor, F_REF, gain=0.01, joints=arm.shoulder_elbow)
+    J = arm.model.frame_jacobian(arm.wrist)[:3, arm.effector.v_indices]
+    R = arm.model.frame_rotation(arm.wrist)
+    f_world = sensor.wrench_world()[:3]
+    mask = arm.effector.mask(arm.shoulder_elbow)
+    expected = 5e-5 * (J.T @ (f_world - R @ F_REF)) * mask  # Delta q per 5 ms cycle
+    result = QPResolver(arm.effector, dt=0.005).step(force, q)
+    assert np.allclose(result.delta_q, expected, rtol=1e-12, atol=1e-15)
