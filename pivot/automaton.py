@@ -216,6 +216,9 @@ class Automaton:
         entry = StateEntry(state.name, signals.t, reason)
         self.history.append(entry)
         ctx = StateContext(self, signals, self.scratch)
+        enter = getattr(state.controller, "enter", None)
+        if callable(enter):
+            enter(signals.t)  # templates that need the entry time or pose
         for act in state.on_entry:
             act(ctx)
         return entry

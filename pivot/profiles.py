@@ -31,6 +31,19 @@ SIDE_APPROACH_WAYPOINTS_2016: tuple[Waypoint, ...] = (
     (4.50, 0.331, -0.1726, 0.531, 0.000, -1.3781, 0.000),
 )
 
+# Our cell (robots: HIRO URDF with the simulated J5 offset, tray frame F at W (0.31071,
+# -0.17180, 0.05075), hiro.md §7.1): the seated TCP, i.e. the cover's pivot point on the far
+# bottom edge, is at W (0.33435, -0.1735, 0.0511). The authors' waypoints are in their
+# controller frame (ikfast chain, WAIST at z = 0.45) and do not transfer; relative to the
+# tray they end (their first contact, hiro.md §7.3) 0.8 mm from the seated TCP, coming 5 mm
+# forward and 5 mm down over segment 2 with the same pitches. We keep times, pitches and the
+# segment-2 motion, and put waypoint 2 on the seated TCP, 1 mm low so that the wrist spring
+# builds the contact force that ends the Approach (Fx > 9 N).
+CELL_WAYPOINTS: tuple[Waypoint, ...] = (
+    (2.51, 0.32935, -0.1735, 0.0551, 0.000, -1.3281, 0.000),
+    (4.50, 0.33435, -0.1735, 0.0501, 0.000, -1.3781, 0.000),
+)
+
 # pivot.md Appendix / hiro.md §6: RARM_JOINT0..5 at t = 0 in the authors' simulation.
 INITIAL_POSTURE_SIM: tuple[float, ...] = (
     0.0490074648916289,
@@ -60,6 +73,8 @@ class StateGains:
     k_force: float
     k_moment: float
     dominant: str = "force"  # "force": F ▷ M (ForceMomentComposition); "moment": M ▷ F
+    force_axes_W: Vec3 = (1.0, 1.0, 1.0)  # per-axis weight of the force gain, world axes
+    moment_axes_W: Vec3 = (1.0, 1.0, 1.0)  # per-axis weight of the moment gain, world axes
 
 
 @dataclass(frozen=True)
@@ -71,21 +86,37 @@ class PivotProfile:
     # -- loop, pivot.md §2.1
     control_period_s: float = 0.005
     # -- Approach, pivot.md §5.1, §8
-    waypoints: tuple[Waypoint, ...] = SIDE_APPROACH_WAYPOINTS_2016
+    waypoints: tuple[Waypoint, ...] = CELL_WAYPOINTS
     approach_time_gate_fraction: float = 0.8  # t > 0.8 * t_last_waypoint (code-2016 ex_time[1])
     approach_fx_threshold_N: float = 9.0  # avgSig(Fx) > 9 N, sensor frame
     approach_timeout_s: float | None = 8.0  # auto_failure_generation flag; None = wait forever
     # -- Rotation (π_ROT, F ▷ M), pivot.md §5.2
-    rotation: StateGains = StateGains((10.0, 0.0, 0.25), (0.0, 20.0, 0.0), 5.0e-5, 3.5e-6)
+    rotation: StateGains = StateGains(
+        (10.0, 0.0, 0.25), (0.0, 20.0, 0.0), 5.0e-5, 1.05e-5, moment_axes_W=(0.0, 1.0, 0.0)
+    )
     rotation_time_gate_s: float = 0.0  # code-2016: t > ex_time[1] = 4.50 s
     rotation_my_threshold_Nm: float | None = 0.60  # paper: My > 0.60 N m (sensor frame)
     rotation_q4_threshold_rad: float | None = None  # code-2016: q4 < 0.4455
     rotation_min_time_s: float = 0.0  # minimum dwell in Rotation before its exit is tested
-    # -- Snap / compliant insertion (π_CI), pivot.md §5.3-5.4
-    snap: StateGains = StateGains((10.0, 0.0, 0.25), (0.0, 20.0, 0.0), 5.0e-5, 3.5e-6)
-    snap_drop_rate_N_per_s: float = 300.0  # snap event: filtered |F| falls faster than this
-    snap_pitch_threshold_rad: float | None = None  # code-2016: pitch_W < -1.552 (part flat)
-    snap_timeout_s: float = 6.0  # no snap event within this time -> stay, trial ends failing
+    rotation_timeout_s: float = 10.0  # no pivoting within this time -> End (failure)
+    # -- Snap / compliant insertion (π_CI), pivot.md §5.3-5.4: Insertion (F ▷ M, logged as
+    #    Snap) until the part is flat, then SubInsertion (M ▷ F, m_ref = 0, not logged in
+    #    R_State.dat, as the code-2016 SIMULATION branch) until the snap event
+    snap: StateGains = StateGains((10.0, 0.0, 0.25), (0.0, 20.0, 0.0), 5.0e-5, 1.05e-5)
+    snap_mode: str = "force-moment"  # or "hybrid": pose-held x, y, attitude + vertical force
+    subinsertion_mode: str = "hybrid"  # or "moment-force" (code-2016), "push"
+    push_speed_m_s: float = 0.01
+    push_depth_m: float = 0.004
+    snap_pose_gain_per_cycle: float = 0.05
+    snap_flat_pitch_rad: float = -1.552  # pitch_W below this = part flat -> SubInsertion
+    subinsertion: StateGains = StateGains(
+        (25.0, 0.0, 0.25), (0.0, 0.0, 0.0), 5.0e-5, 3.5e-5, dominant="moment"
+    )
+    snap_drop_rate_N_per_s: float = 1000.0  # snap impulse: filtered Fz_W falls faster (N/s)
+    snap_min_force_N: float = 15.0  # ... from at least this pressing force
+    seated_force_fraction: float = 0.8  # or: Fz_W held above this x the push reference ...
+    seated_hold_s: float = 0.3  # ... for this long (the seat stops the push)
+    snap_timeout_s: float = 6.0  # no snap event within this time -> End (failure)
     # -- Mating (π_MAT): hold and settle, pivot.md §1.2, §1.4
     mating_settle_s: float = 1.0  # mating2EndTime
     # -- sensing, pivot.md §4.5-4.6
@@ -129,11 +160,15 @@ CODE_2016 = PivotProfile(
         "m_ref {0,75,0}; as-coded 1st-order filter (2.42 Hz)."
     ),
     rotation=StateGains((10.0, 0.0, -4.0), (0.0, 60.0, 0.0), 5.0e-5, 3.5e-6),
+    approach_time_gate_fraction=0.8,
     rotation_time_gate_s=4.50,
     rotation_my_threshold_Nm=None,
     rotation_q4_threshold_rad=0.44550,
     snap=StateGains((13.0, 0.6, -3.25), (0.0, 75.0, 0.0), 5.0e-5, 3.5e-6),
-    snap_pitch_threshold_rad=-1.552,
+    snap_mode="force-moment",
+    snap_flat_pitch_rad=-1.552,
+    subinsertion=StateGains((15.0, 0.0, 0.0), (0.0, 0.0, 0.0), 5.0e-5, 3.5e-5, dominant="moment"),
+    subinsertion_mode="moment-force",
     filter_ba=AS_CODED_1ST_ORDER,
 )
 

@@ -1,0 +1,198 @@
+"""``snapsense``: the simulation side's command line (thin over :mod:`pivot.trial`).
+
+    snapsense run [--out DIR] [--dx M] [--dy M] [--dyaw RAD] [--seed N] [--profile P]
+                  [--gui] [--video] [--json]
+    snapsense sweep --out DIR --n N ...          (see ``snapsense sweep --help``)
+
+``snapsense run`` with no argument runs one nominal trial headless, writes
+``runs/<UTC timestamp>/`` (the lab's log files, ``trial.json`` and ``wrench_states.png``),
+prints a one-screen summary and exits 0 (also when the assembly fails: the ground truth is
+the result, not an error). Bad arguments print one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _finite(name: str):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return v
+
+    return parse
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be an integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="snapsense", description="Sensed snap assembly on a simulated HIRO.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    run = sub.add_parser("run", help="run one Pivot Approach trial (default: nominal, headless)")
+    run.add_argument("--out", type=Path, metavar="DIR",
+                     help="trial folder to write (default runs/<UTC timestamp>)")
+    run.add_argument("--dx", type=_finite("--dx"), default=0.0, metavar="M",
+                     help="approach-target offset along world x, m (default 0)")
+    run.add_argument("--dy", type=_finite("--dy"), default=0.0, metavar="M",
+                     help="approach-target offset along world y, m (default 0)")
+    run.add_argument("--dyaw", type=_finite("--dyaw"), default=0.0, metavar="RAD",
+                     help="approach-target yaw about the vertical, rad (default 0)")
+    run.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
+    run.add_argument("--profile", default="paper",
+                     help="parameter profile: paper (default) or code-2016")
+    run.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    run.add_argument("--video", action="store_true", help="also write run.gif (slower)")
+    run.add_argument("--json", action="store_true", help="print the summary as JSON")
+    try:
+        from pivot.sweep import add_sweep_arguments
+
+        sweep = sub.add_parser("sweep", help="many trials with deviations, resumable")
+        add_sweep_arguments(sweep)
+    except ImportError:  # pragma: no cover - sweep module absent
+        pass
+    return parser
+
+
+def _validate_run(args: argparse.Namespace) -> str | None:
+    """A one-line message for invalid run options, else None (nothing is written on error)."""
+    from pivot.deviations import Deviation
+    from pivot.profiles import get_profile
+
+    try:
+        get_profile(args.profile)
+    except ValueError as exc:
+        return f"--profile: {exc}"
+    try:
+        Deviation(args.dx, args.dy, args.dyaw)
+    except ValueError as exc:
+        return f"deviation: {exc}"
+    if args.out is not None and args.out.exists():
+        return f"--out {args.out}: exists already (choose a new folder)"
+    return None
+
+
+def _verifier_verdict(folder: Path) -> dict | None:
+    """The bundled pRCBHT verdict on a written trial folder, when rcbht offers one."""
+    try:
+        from rcbht import prcbht
+    except ImportError:
+        return None
+    loader = getattr(prcbht, "load_bundled", None) or getattr(prcbht, "bundled_model", None)
+    if loader is None:
+        return None
+    try:
+        model = loader()
+        verdict = model.predict(folder)
+    except Exception as exc:  # noqa: BLE001 - a verifier problem must not fail the run
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    return verdict if isinstance(verdict, dict) else {"verdict": str(verdict)}
+
+
+def format_summary(summary: dict, verifier: dict | None) -> str:
+    lines = [
+        f"snapsense run: profile {summary['profile']}, seed {summary['seed']}, deviation "
+        f"dx={summary['deviation']['dx_m']:g} m dy={summary['deviation']['dy_m']:g} m "
+        f"dyaw={summary['deviation']['dyaw_rad']:g} rad",
+        "state start times (s):  "
+        + "  ".join(f"{n} {t:.3f}" for n, t in summary["state_times_s"].items()),
+        "peak |wrench| in W:     "
+        + "  ".join(
+            f"{k} {v:.2f} {'N' if k.startswith('F') else 'N m'}"
+            for k, v in summary["peak_abs_wrench_W"].items()
+        ),
+        f"end: {summary['end_reason']} at {summary['duration_s']:.3f} s"
+        + (f"  (ABORT: {summary['abort_reason']})" if summary["abort_reason"] else ""),
+        f"hooks engaged: {summary['hooks_engaged']}",
+        f"outcome (simulator ground truth): {summary['outcome'].upper()}"
+        + (f", failed in {summary['failed_state']}" if summary["failed_state"] else ""),
+    ]
+    if verifier is not None:
+        if "error" in verifier:
+            lines.append(f"verifier (pRCBHT): unavailable ({verifier['error']})")
+        else:
+            v = verifier.get("verdict")
+            fs = verifier.get("failed_state")
+            tail = f", failed in {fs}" if fs else ""
+            agree = "  [agrees]" if v == summary["outcome"] else "  [disagrees]"
+            lines.append(f"verifier (pRCBHT): {str(v).upper()}{tail}{agree}")
+    lines.append(f"logs: {summary['folder']}  ({summary['wall_s']:.1f} s wall)")
+    return "\n".join(lines)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    problem = _validate_run(args)
+    if problem:
+        print(f"snapsense run: error: {problem}", file=sys.stderr)
+        return EXIT_USAGE
+    from pivot.trial import TrialConfig, run_trial
+
+    out = args.out
+    if out is None:
+        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
+        out = Path("runs") / stamp
+        n = 1
+        while out.exists():
+            n += 1
+            out = Path("runs") / f"{stamp}-{n}"
+    config = TrialConfig(
+        out_dir=out, dx=args.dx, dy=args.dy, dyaw=args.dyaw, seed=args.seed,
+        profile=args.profile, plot=True, gui=args.gui,
+        gif_path=(out / "run.gif") if args.video else None,
+    )
+    result = run_trial(config)
+    summary = result.summary()
+    verifier = _verifier_verdict(result.folder) if result.folder else None
+    if verifier is not None:
+        summary["verifier"] = verifier
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+    else:
+        print(format_summary(summary, verifier))
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_usage(sys.stderr)
+        print("snapsense: error: a command is needed (run, sweep)", file=sys.stderr)
+        return EXIT_USAGE
+    if args.command == "run":
+        return run_command(args)
+    if args.command == "sweep":
+        from pivot.sweep import sweep_command
+
+        return sweep_command(args)
+    return EXIT_USAGE  # pragma: no cover
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

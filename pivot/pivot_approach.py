@@ -1,0 +1,133 @@
+"""The Pivot Approach (paper §III, Fig. 3) declared with the generic automaton.
+
+    Approach  (Φ_APR, tilted guarded approach along the waypoints)
+        -> Rotation   when t > 0.8 t_last_waypoint and Fx_S > 9 N
+    Rotation  (π_ROT = moment ◁ force: f_ref {10, 0, 0.25} N, m_ref {0, 20, 0} N m in S)
+        -> Snap       when My_S > 0.60 N m          (code-2016: t > 4.5 s and q4 < 0.4455)
+    Snap      (π_CI, compliant insertion, force ▷ moment)
+        -> Mating     on the snap event: the filtered force drops faster than a rate
+                      (the snap impulse), or the part lies flat (code-2016: pitch_W < -1.552)
+    Mating    (π_MAT: hold and settle)
+        -> End        after the settle time (1.0 s, the original's mating2EndTime)
+
+Timeouts (a flag in the original, pivot.md §1.5, §10.12) end a trial that cannot progress:
+Approach without contact and Snap without a snap event go to ``End``; the ground truth then
+says failure. Guards send any state to ``Abort`` (hold position): a non-finite wrench, or a
+force above the profile's limit (60 N by default).
+"""
+
+from __future__ import annotations
+
+from pivot.automaton import Automaton, Guard, State, Transition
+from pivot.predicates import (
+    Predicate,
+    force_norm,
+    held_for,
+    joint,
+    time,
+    time_in_state,
+    value,
+    wrench,
+)
+from pivot.profiles import PivotProfile
+from pivot.templates import (
+    ForceMomentTemplate,
+    GuardedPushTemplate,
+    HoldTemplate,
+    HybridInsertionTemplate,
+    Rig,
+    TargetFn,
+    TrackingTemplate,
+)
+
+PIVOT_STATES = ("Approach", "Rotation", "Snap", "Mating")
+END = "End"
+
+
+def finite_wrench() -> Predicate:
+    """True while every wrench axis is finite (signal ``wrench_finite`` = 1.0)."""
+    return value("wrench_finite") > 0.5
+
+
+def pivot_approach(
+    rig: Rig,
+    profile: PivotProfile,
+    approach_target: TargetFn,
+    insertion_target: TargetFn | None = None,
+) -> Automaton:
+    """The Pivot Approach automaton for ``rig`` with the numbers of ``profile``.
+
+    ``approach_target(t)`` gives the Approach TCP target (position m, rotation) in W, with
+    any deviation already applied (see :mod:`pivot.trial`).
+    """
+    p = profile
+    t_gate = p.approach_time_gate_fraction * p.t_last_waypoint_s
+
+    to_rotation = (time() > t_gate) & (wrench("Fx", "S") > p.approach_fx_threshold_N)
+    approach_tr = [Transition(to_rotation, "Rotation", "contact: Fx_S above threshold")]
+    if p.approach_timeout_s is not None:
+        approach_tr.append(Transition(time() > p.approach_timeout_s, END, "approach timeout"))
+
+    if p.rotation_q4_threshold_rad is not None:  # code-2016: joint-angle form
+        to_snap: Predicate = (time() > p.rotation_time_gate_s) & (
+            joint(4, "q4") < p.rotation_q4_threshold_rad
+        )
+    else:
+        to_snap = (time_in_state() > p.rotation_min_time_s) & (
+            wrench("My", "S") > p.rotation_my_threshold_Nm
+        )
+    rotation_tr = [
+        Transition(to_snap, "Snap", "pivoted: near-side hooks loaded"),
+        Transition(time_in_state() > p.rotation_timeout_s, END, "rotation timeout"),
+    ]
+
+    snap_event: Predicate = (value("force_drop_rate_N_per_s") > p.snap_drop_rate_N_per_s) & (
+        value("recent_peak_Fz_W") > p.snap_min_force_N
+    )
+    snap_tr = [
+        Transition(snap_event, "Mating", "snap event"),
+        # code-2016: Insertion -> SubInsertion once the part is flat (not logged)
+        Transition(value("pitch_W") < p.snap_flat_pitch_rad, "SubInsertion", "part flat"),
+        Transition(time_in_state() > p.snap_timeout_s, END, "snap timeout"),
+    ]
+    seated = held_for(
+        wrench("Fz", "W") > p.seated_force_fraction * p.subinsertion.f_ref_S_N[0],
+        max(1, int(round(p.seated_hold_s / p.control_period_s))),
+    )
+    subinsertion_tr = [
+        Transition(snap_event, "Mating", "snap event"),
+        Transition(seated, "Mating", "seated: the push holds its force"),
+        Transition(time_in_state() > p.snap_timeout_s, END, "snap timeout"),
+    ]
+
+    mating_tr = [Transition(time_in_state() >= p.mating_settle_s, END, "settled")]
+
+    if p.snap_mode == "hybrid":
+        snap_template = HybridInsertionTemplate(
+            rig, insertion_target or approach_target, p.snap, p.snap_pose_gain_per_cycle
+        )
+    else:
+        snap_template = ForceMomentTemplate(rig, p.snap)
+    if p.subinsertion_mode == "push":
+        sub_template = GuardedPushTemplate(
+            rig, insertion_target or approach_target, p.push_speed_m_s, p.push_depth_m
+        )
+    elif p.subinsertion_mode == "hybrid":
+        sub_template = HybridInsertionTemplate(
+            rig, insertion_target or approach_target, p.subinsertion, p.snap_pose_gain_per_cycle
+        )
+    else:
+        sub_template = ForceMomentTemplate(rig, p.subinsertion)
+    states = [
+        State("Approach", TrackingTemplate(rig, approach_target), approach_tr),
+        State("Rotation", ForceMomentTemplate(rig, p.rotation), rotation_tr),
+        State("Snap", snap_template, snap_tr),
+        State("SubInsertion", sub_template, subinsertion_tr, logged=False),
+        State("Mating", HoldTemplate(rig), mating_tr),
+        State(END, HoldTemplate(rig), logged=False, terminal=True),
+    ]
+    guards = [
+        Guard(~finite_wrench(), "non-finite wrench sensor value"),
+        Guard(force_norm("S") > p.wrench_limit_N, f"wrench above the {p.wrench_limit_N:g} N limit"),
+    ]
+    return Automaton(states, initial="Approach", guards=guards)
