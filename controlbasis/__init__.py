@@ -1,12 +1,33 @@
 """controlbasis: a robot-agnostic Control Basis on Pinocchio kinematics and a QP.
 
-    model = RobotModel.load("panda")                       # or a URDF path
+Pose control with a posture in its nullspace (see also README, "Write a controller")::
+
+    model = RobotModel.load("panda")                       # or any URDF path
     arm = Effector(model, [f"panda_joint{i}" for i in range(1, 8)])
-    pose = pose_controller(arm, "panda_hand_tcp", target_SE3)
-    posture = posture_controller(arm, q_ref)
+    pose = pose_controller(arm, "panda_hand_tcp", target_SE3)   # world frame
     qp = QPResolver(arm, dt=0.005)                           # osqp by default
-    result = qp.step(subject_to(posture, pose, mode="task"), q)
+    result = qp.step(subject_to(posture_controller(arm, q_ref), pose, mode="task"), q)
     q = result.q_next                                        # or send result.delta_q
+
+Force dominant / moment subordinate on a wrist force-torque sensor, as the Pivot Approach's
+Rotation state (references in the sensor frame; force by J^T on shoulder/elbow joints only,
+moment by J^T on the wrist joints only)::
+
+    model = RobotModel.from_urdf("hiro.urdf", locked_joints={"CHEST_JOINT0": 0.0, ...})
+    arm = Effector(model, [f"RARM_JOINT{i}" for i in range(6)], name="rarm")
+    wrist = WrenchSensor(model, "RARM_LINK5", lambda: world.wrench(), expressed_in="sensor")
+    force = force_controller(arm, wrist, [10.0, 0.0, 0.25], gain=0.01,
+                             joints=["RARM_JOINT0", "RARM_JOINT1", "RARM_JOINT2"])
+    moment = moment_controller(arm, wrist, [0.0, 20.0, 0.0], gain=7e-4,
+                               joints=["RARM_JOINT3", "RARM_JOINT4", "RARM_JOINT5"])
+    rotation = subject_to(moment, force, mode="gradient")   # moment ◁ force
+    qp = QPResolver(arm, dt=0.005)
+    result = qp.step(rotation, q)       # result.delta_q: joint increments for this cycle
+    result.state                        # "00", "10", "11", "-0", ... (force, moment)
+
+Gains are per second: the original's per-cycle gains divide by dt (ForceGain 5e-5 -> 0.01,
+MomentGain 3.5e-6 -> 7e-4 at 200 Hz). A sensed wrench is taken as the environment's wrench on
+the robot (`WrenchSensor(reaction=True)`), so Delta q = +K J^T (f - f_ref) as in the original.
 """
 
 from controlbasis.composition import Compound, nullspace_projector, subject_to
