@@ -242,7 +242,7 @@ def test_c2_repeated_classes_merge():
     assert out.shape[0] == 1 and out[0, 1] == 3.0 and out[0, 9] == 0.6
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(st.lists(st.floats(-30, 30, allow_nan=False), min_size=6, max_size=250),
        st.lists(st.floats(0, 2), min_size=1, max_size=4))
 def test_random_signals_compose(values, states):

@@ -244,7 +244,7 @@ def test_cleanup_short_impulse_absorbed_into_constant():
 # ------------------------------------------------------------------------------ properties
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(st.lists(st.floats(-50, 50, allow_nan=False), min_size=6, max_size=300),
        st.sampled_from([0.001, 0.005, 0.01]), st.integers(0, 5))
 def test_random_signals_tile_the_time_axis(values, period, axis):

@@ -54,6 +54,15 @@ def test_old_names_left_arm_and_space_separated(tmp_path):
     assert left.arm == "L" and left.state_times_s == (0.0,)
 
 
+def test_left_arm_uses_right_state_file_as_original(tmp_path):
+    folder = _write_trial(tmp_path / "two", _wrench_lines(), "0\n0.02\n")
+    (folder / "L_Torques.dat").write_text("\n".join(_wrench_lines()) + "\n")
+    (folder / "L_State.dat").write_text("0\n")
+    left = read_trial(folder, arm="L")
+    assert left.arm == "L" and left.state_times_s == (0.0, 0.02)  # E-34
+    assert read_trial(folder, arm="L", state_arm="L").state_times_s == (0.0,)
+
+
 def test_state_vector_rules():
     assert list(state_vector([0, 1, 2, 3], 5.0)) == [0, 1, 2, 3, 5.0]
     assert list(state_vector([0, 1, 2, 3, 4], 5.0)) == [0, 1, 2, 3, 5.0]  # 5th replaced
