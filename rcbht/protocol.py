@@ -532,6 +532,11 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
     for split, recs in records.items():
         y = np.array([r.label for r in recs])
         groups = np.array([r.group for r in recs])
+        if len(np.unique(y)) < 2:  # e.g. a sweep without successes: no CV, only (d) below
+            report.setdefault("notes", []).append(
+                f"{split}: one class only ({int(y.sum())} successes of {len(y)}); no nested CV,"
+                " tested with the model trained on the shared splits")
+            continue
         folds = outer_splits(recs, config.outer_folds, config.seed)
         split_rep: dict = {"n": len(recs), "n_groups": int(len(np.unique(groups))),
                            "equal_length_s": min(r.t_last for r in recs), "variants": {}}
@@ -603,6 +608,34 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
                 "SnapVerifier": summarise(rb, (proba >= v.threshold_).astype(int), proba),
                 "chosen": v.candidate_,
             }
+    # (d) our own sweeps: tested with a verifier trained on every shared trial
+    sweep_names = [k for k in records if k.startswith("sweep:")]
+    shared = [s for s in splits if s in records]
+    if sweep_names and shared:
+        parts = [feats_for(s, "full") for s in shared]
+        recs_tr = [r for s in shared for r in records[s]]
+        prefix = {n: np.vstack([f.prefix[n] for f in parts]) for n in (2, 3, 4)}
+        ok = np.concatenate([f.ok for f in parts])
+        ytr = np.array([r.label for r in recs_tr])
+        gtr = np.array([r.group + 100000 * k for k, s in enumerate(shared)
+                        for r in records[s]])
+        v = SnapVerifier(**config.verifier_params).fit_features(
+            {n: prefix[n][ok] for n in (2, 3, 4)}, ytr[ok], gtr[ok])
+        for name in sweep_names:
+            fs, rs = feats_for(name, "full"), records[name]
+            proba = np.zeros(len(rs))
+            beliefs = np.zeros((len(rs), 3))
+            if fs.ok.any():
+                proba[fs.ok] = v.predict_proba_features(fs.prefix[4][fs.ok])[:, 1]
+                beliefs[fs.ok] = v.state_beliefs_features(
+                    {n: fs.prefix[n][fs.ok] for n in (2, 3, 4)})
+            pred = (proba >= v.threshold_).astype(int)
+            cuts = np.full(len(rs), v.threshold_)
+            res = summarise(rs, pred, proba)
+            res["failed_state"] = _failed_state_accuracy(
+                rs, pred, _name_failed_states(fs, beliefs, proba, cuts))
+            report["cross_domain"][f"{' + '.join(shared)} -> {name}"] = {
+                "SnapVerifier": res, "chosen": v.candidate_}
     return report
 
 
@@ -662,10 +695,17 @@ def report_markdown(report: Mapping) -> str:
         for prof, err in (rep.get("prcbht_error") or {}).items():
             lines.append(f"pRCBHT {prof} not measured: {err}\n")
     if report.get("cross_domain"):
-        lines += ["#### protocol (b): cross-domain\n", HEADER]
+        lines += ["#### protocol (b) cross-domain, and (d) our own sweeps\n", HEADER]
         for name, r in report["cross_domain"].items():
             lines.append(_row(f"SnapVerifier {name} ({r['chosen']})", r["SnapVerifier"]))
+        for name, r in report["cross_domain"].items():
+            fs = r["SnapVerifier"].get("failed_state")
+            if fs and fs["n"]:
+                lines.append(f"\n{name}: failed state named correctly {fs['correct']}/{fs['n']}"
+                             " (ground truth of the simulator).")
         lines.append("")
+    for note in report.get("notes", []):
+        lines.append(f"Note: {note}\n")
     errs = {k: v for k, v in report.get("errors", {}).items() if v}
     if errs:
         lines.append("Unverifiable trials (counted as predicted failure): " + "; ".join(
