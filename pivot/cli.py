@@ -77,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
         add_sweep_arguments(sweep)
     except ImportError:  # pragma: no cover - sweep module absent
         pass
+    from pivot.report import add_report_arguments
+
+    add_report_arguments(sub.add_parser("report", help="train and test the verifier on a sweep"))
     return parser
 
 
@@ -183,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_usage(sys.stderr)
-        print("snapsense: error: a command is needed (run, sweep)", file=sys.stderr)
+        print("snapsense: error: a command is needed (run, sweep, report)", file=sys.stderr)
         return EXIT_USAGE
     if args.command == "run":
         return run_command(args)
@@ -191,6 +194,10 @@ def main(argv: list[str] | None = None) -> int:
         from pivot.sweep import sweep_command
 
         return sweep_command(args)
+    if args.command == "report":
+        from pivot.report import report_command
+
+        return report_command(args)
     return EXIT_USAGE  # pragma: no cover
 
 
