@@ -280,13 +280,17 @@ class HandMount:
     moves it to the sensor point. Every extra link in this chain costs solver time on every
     contact row, hence no separate sensor link.
 
-    Only the tool axis is compliant. A 6-axis compliance (lateral and rotational explicit
-    springs about the sensor point) was tried and went unstable at 1 kHz together with the
-    hook joints (measured, reason not found), so it is not offered."""
+    By default only the tool axis is compliant (the measured recipe). `lateral_compliance`
+    adds springs along RARM_LINK5 y and z (WorldConfig.wrist_lateral_stiffness_N_per_m): stable
+    and useful for force control in contact, but the parts have no lead-in chamfers on the
+    rim, so a sideways shift lands the lip on the rim (measured: a 1-snap straight push
+    shifts the cover 0.26 mm and jams). Rotational compliance was tried (explicit springs
+    about the sensor point) and went unstable at 1 kHz with the hook joints; not offered."""
 
     base_mass_kg: float = 1.0
     flange_mass_kg: float = 0.3
     wrist_travel_m: float = 0.02
+    lateral_compliance: bool = False   # also compliant along RARM_LINK5 y and z (see below)
 
     part_in_sensor: tuple[tuple[float, float, float], tuple[float, float, float]] = (
         MALE_PART_IN_RARM_LINK5)
@@ -297,8 +301,11 @@ WRIST_JOINT = "wrist_compliance"      # the axial one (tool axis); with "6dof" a
 
 
 def wrist_joint_names(mount: HandMount) -> list[str]:
-    """Names of the wrist compliance joints (one: the tool axis)."""
-    return [WRIST_JOINT]
+    """Names of the wrist compliance joints, proximal first: the tool axis (RARM_LINK5 +x),
+    then, with lateral compliance, +y and +z."""
+    if not mount.lateral_compliance:
+        return [WRIST_JOINT]
+    return [WRIST_JOINT, WRIST_JOINT + "_y", WRIST_JOINT + "_z"]
 
 
 SENSOR_JOINT = "r_wrist_ft_joint"
@@ -325,9 +332,22 @@ def male_urdf_text(template: SnapTemplate, mount: HandMount = HandMount(),
     ]
     flange = Link("flange", Inertial(mount.flange_mass_kg, (0.0, 0.0, 0.0),
                                      (3e-3, 0.0, 0.0, 3e-3, 0.0, 3e-3)))
-    joints = [Joint(WRIST_JOINT, "prismatic", HAND_BASE_LINK, "flange", axis=(1.0, 0.0, 0.0),
-                    lower=-mount.wrist_travel_m, upper=mount.wrist_travel_m, velocity=1.0,
-                    effort=1e4, comment="wrist compliance along the tool axis (RARM_LINK5 +x)")]
+    # intermediate links sit between two explicit springs: their own omega dt must stay < 1
+    # (20 kN/m at 1 kHz needs >= 0.02 kg)
+    mid = Inertial(0.05, (0.0, 0.0, 0.0), (1e-4, 0.0, 0.0, 1e-4, 0.0, 1e-4))
+    names = wrist_joint_names(mount)
+    axes = [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)]
+    joints = []
+    parent = HAND_BASE_LINK
+    for k, name in enumerate(names):
+        child = "flange" if k == len(names) - 1 else f"wrist_link_{k}"
+        if child != "flange":
+            links.append(Link(child, mid))
+        joints.append(Joint(name, "prismatic", parent, child, axis=axes[k],
+                            lower=-mount.wrist_travel_m, upper=mount.wrist_travel_m,
+                            velocity=1.0, effort=1e4,
+                            comment="wrist compliance along RARM_LINK5 " + "xyz"[k]))
+        parent = child
     links.append(flange)
     joints += [
         Joint(SENSOR_JOINT, "fixed", "flange", PART_LINK, mount.part_in_sensor[0],

@@ -69,6 +69,7 @@ class WorldConfig:
     solver_iterations: int = 50
     gui: bool = False
     wrist_stiffness_N_per_m: float = 20000.0          # along the tool axis (snap-sim.md 3.5)
+    wrist_lateral_stiffness_N_per_m: float = 20000.0  # along RARM_LINK5 y, z (if compliant)
     wrist_damping_ratio: float = 0.3
     contact_stiffness_N_per_m: float | None = None  # hard contacts; 1e7 = soft (see docstring)
     contact_damping_ratio: float = 0.3
@@ -235,9 +236,10 @@ class SnapWorld:
         # wrist spring: the distal mass (flange, part, hooks) sets the damping
         m_dist = sum(p.getDynamicsInfo(self.hand, j, physicsClientId=cid)[0]
                      for j in range(self.flange_link, nj))
-        ks = [c.wrist_stiffness_N_per_m]
-        cs = [2 * c.wrist_damping_ratio * math.sqrt(c.wrist_stiffness_N_per_m * m_dist)]
-        self.k_wrist, self.c_wrist = ks[0], cs[0]
+        ks = [c.wrist_stiffness_N_per_m] + [c.wrist_lateral_stiffness_N_per_m] * (
+            len(self.wrist_joints) - 1)
+        cs = [2 * c.wrist_damping_ratio * math.sqrt(k * m_dist) for k in ks]
+        self.k_wrist, self.c_wrist = ks, cs
         self.con = p.createConstraint(self.hand, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
                                       list(l5.p), [0, 0, 0, 1], list(l5.quat()),
                                       physicsClientId=cid)
@@ -368,7 +370,7 @@ class SnapWorld:
         over the control period (a 200 Hz sample of a 1 kHz stream without aliasing)."""
         cid, hand = self.cid, self.hand
         k_w, c_w = self.k_wrist, self.c_wrist
-        nw = 1
+        nw = len(k_w)
         k_h = self.k_hook
         floor = 1e-5 * k_h * (1e-3 if self.parts.hook.joint == "slide" else 1e-2)
         nh = self._n_hooks
@@ -394,7 +396,7 @@ class SnapWorld:
                                jointChildFrameOrientation=qi.tolist(), maxForce=maxf,
                                physicsClientId=cid)
             st = p.getJointStates(hand, self._spring_joints, physicsClientId=cid)
-            fw = [-k_w * st[0][0] - c_w * st[0][1]]
+            fw = [-kw * s[0] - cw * s[1] for kw, cw, s in zip(k_w, c_w, st[:nw], strict=True)]
             if explicit:   # wrist and hook springs as joint forces, one call
                 p.setJointMotorControlArray(
                     hand, self._spring_joints, p.TORQUE_CONTROL,

@@ -146,18 +146,21 @@ def test_pictures(world, tmp_path):
 
 @pytest.mark.slow
 def test_100_randomized_insertions_stay_finite(kin):
+    """Random offsets (half within the 0.1 mm capture range of a rigid hand, half up to
+    4 mm), heights and speeds: no NaN, no explosion, nothing flies away."""
     rng = np.random.default_rng(11)
     w = SnapWorld()
     engaged = 0
     for k in range(100):
         w.reset(k)
-        off = tuple(rng.uniform(-0.004, 0.004, 2))
+        off = tuple(rng.uniform(-1.0, 1.0, 2) * (0.0001 if k % 2 == 0 else 0.004))
         motion = StraightInsertion(offset_m=off, start_height_m=rng.uniform(0.006, 0.01),
-                                   speed_m_s=rng.uniform(0.005, 0.03), hold_s=0.1)
+                                   speed_m_s=rng.uniform(0.005, 0.03), hold_s=0.1,
+                                   approach_s=0.3)
         log = run_straight_insertion(w, motion, kin)
         ws = log["wrench_world_1khz"]
         assert np.all(np.isfinite(ws)) and np.abs(ws).max() < 2000.0, k
         assert np.all(np.abs(log["seat_gap"]) < 0.05), k      # nothing flew away
         engaged += bool(log["engaged"][-1])
     w.close()
-    assert 0 < engaged < 100
+    assert 25 <= engaged < 100
