@@ -9,7 +9,10 @@ velocity limits through `solve_ik`. The four variants run in one process and one
 the same target sequence, round-robin in blocks of 50 steps (so that a slow phase of this
 shared machine hits all of them alike, while each block runs with its own data in cache),
 2000 timed steps each after 200 warm-up steps. Wall-clock times (perf_counter) are the
-reported keys; `*_cpu_median_us` give the thread CPU time. Prints one JSON line.
+reported keys; `*_cpu_median_us` give the thread CPU time. `ours_default_*` is the library's
+default resolver (`skip_feasible=True`: when the composed command already satisfies every
+bound it is the exact QP optimum and no solver runs), shown for information only; the ratios
+compare the always-solve variants. Prints one JSON line.
 
     pip install '.[bench]' && python benchmarks/control_step.py
 """
@@ -53,7 +56,7 @@ def target_at(T0: pin.SE3, k: int) -> pin.SE3:
 
 
 class Ours:
-    def __init__(self, solver: str):
+    def __init__(self, solver: str, skip_feasible: bool = False):
         self.model = RobotModel.load(
             "panda", locked_joints={"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
         )
@@ -61,8 +64,9 @@ class Ours:
         self.pose = pose_controller(arm, FRAME, gain=1.0 / DT * 0.5)
         posture = posture_controller(arm, HOME, gain=1.0)
         self.controller = subject_to(posture, self.pose, mode="task")
-        self.qp = QPResolver(arm, dt=DT, solver=solver, skip_feasible=False)
+        self.qp = QPResolver(arm, dt=DT, solver=solver, skip_feasible=skip_feasible)
         self.q = HOME.copy()
+        self.solved = 0
 
     def step(self, target: pin.SE3) -> None:
         self.pose.reference = target
@@ -70,6 +74,7 @@ class Ours:
         if not result.ok:
             raise RuntimeError(result.reason)
         self.q = result.q_next
+        self.solved += result.solved
 
 
 class Pink:
@@ -107,6 +112,8 @@ def main() -> None:
         "ours_daqp": Ours("daqp"),
         "pink_osqp": Pink("osqp"),
         "pink_daqp": Pink("daqp"),
+        # the library's default: no solver call when the command already meets every bound
+        "ours_default": Ours("osqp", skip_feasible=True),
     }
     model = variants["ours_osqp"].model
     model.update(HOME)
@@ -145,6 +152,9 @@ def main() -> None:
         out[f"{name}_tracking_error_mm"] = round(
             1e3 * float(np.linalg.norm(T.translation - final.translation)), 3
         )
+    out["ours_default_qp_solved_fraction"] = round(
+        variants["ours_default"].solved / (args.warmup + args.steps), 3
+    )
     out["python"] = platform.python_version()
     out["load_average_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(out))

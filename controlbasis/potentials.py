@@ -13,7 +13,7 @@ the frame A they were given in (see `Controller.reference_frame`).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -37,8 +37,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class PotentialValue:
+class PotentialValue(NamedTuple):
     """phi (value), the error e it is built on, and d phi / d e = K e (gradient)."""
 
     value: float

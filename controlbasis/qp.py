@@ -240,7 +240,7 @@ class QPResolver:
         if self.solver == "daqp":
             import daqp
 
-            self._daqp_sense[:] = 0
+            # sense 0: every bound is a plain inequality (daqp leaves the array unchanged)
             x, _, flag, _ = daqp.solve(P, c, self._daqp_A, hi_s, lo_s, self._daqp_sense)
             if flag < 1:
                 return None, f"daqp exit flag {flag}"
