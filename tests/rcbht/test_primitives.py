@@ -28,7 +28,7 @@ from rcbht.primitives import (
 )
 from rcbht.profiles import AXES, GradientThresholds, get_profile, with_calibration
 from rcbht.trial import find_trials, read_trial
-from rcbht.writers import format_segments
+from rcbht.writers import format_segments, write_segments
 
 P16 = get_profile("rcbht-2016")
 PARAMS = P16.primitives
@@ -109,6 +109,17 @@ def test_example_a_segments_file(t80, signal_a):
     zero = segment_axis(t80, np.zeros(80), 0, 0.0, P16)
     assert format_segments(zero.raw, True).startswith("Iteration : 1\n")
     assert zero.raw.shape == (1, 7) and zero.raw[0, 6] == CONS
+
+
+def test_write_segments_per_profile(tmp_path, t80, signal_a):
+    res = segment_axis(t80, signal_a, 2, axis_domain(signal_a, PARAMS), P16)
+    fresh = write_segments(tmp_path / "a", "Fz", res.raw, P16)
+    assert fresh == tmp_path / "a" / "Segments" / "Segement_Fz.txt"
+    assert fresh.read_text().startswith("Iteration : 2\n")  # E-1 under rcbht-2016
+    fixed = write_segments(tmp_path / "b", "Fz", res.raw, get_profile("paper-2012"), arm="L")
+    assert fixed.name == "Segement_Fz_L.txt"
+    assert fixed.read_text().startswith("Iteration : 1\n")  # fixed under paper-2012
+    assert sorted(p.name for p in fixed.parent.iterdir()) == ["Segement_Fz_L.txt"]  # no temp
 
 
 # ------------------------------------------------------------------------------ Example B
