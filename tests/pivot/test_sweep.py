@@ -296,6 +296,18 @@ def test_real_pivot_trials_identical_whatever_the_workers(tmp_path):
         assert n_hooks > 0 and sum(k.startswith("engaged_") for k in row) == n_hooks
 
 
+@pytest.mark.slow
+def test_full_real_trials_identical_whatever_the_workers(tmp_path):
+    pytest.importorskip("pivot.trial")
+    plan = SweepPlan(n=4, mode="grid", dx_range_m=(0.0, 0.012), seed=5)
+    run_sweep(plan, tmp_path / "w1", workers=1, progress=False)
+    run_sweep(plan, tmp_path / "w2", workers=2, progress=False)
+    rows = manifest_rows(tmp_path / "w1")
+    assert [r["status"] for r in rows] == ["ok"] * 4
+    assert rows == manifest_rows(tmp_path / "w2")
+    assert trial_bytes(tmp_path / "w1") == trial_bytes(tmp_path / "w2")
+
+
 @pytest.mark.ray
 def test_ray_backend_gives_the_local_manifest(tmp_path):
     ray = pytest.importorskip("ray")
