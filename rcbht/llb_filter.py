@@ -91,14 +91,18 @@ def tail_likelihood(x: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndar
     sigma = 0 (LLB never or identically seen in training) gives 0.001 for every x > 0, as in
     MATLAB and Octave."""
     x = np.asarray(x, float)
-    sd = np.sqrt(np.maximum(np.asarray(var, float), 0.0))
+    var = np.asarray(var, float)
+    pos = var > 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        phi = ndtr((x - mean) / np.where(sd > 0, sd, 1.0))
-    phi = np.where(sd > 0, phi, 0.0)  # NaN (0/0) and the 0/1 of a zero sigma end as 0.001
-    z = np.where(phi == 1.0, TAIL_CLAMP_HIGH, phi)
-    z = np.where(z == 0.0, TAIL_CLAMP_LOW, z)
-    z = np.where(z > 0.5, 1.0 - z, z)
-    return np.where(x == 0.0, 0.0, z)
+        phi = ndtr((x - mean) / np.sqrt(np.where(pos, var, 1.0)))
+    # NaN (0/0) and the 0/1 of a zero sigma end as 0.001: treat them as Phi = 0.
+    phi = np.where(pos & ~np.isnan(phi), phi, 0.0)
+    # Phi == 1 -> 0.999 -> 1 - 0.999; Phi == 0 -> 0.001; else min(Phi, 1 - Phi).
+    z = np.minimum(phi, 1.0 - phi)
+    z[phi == 1.0] = 1.0 - TAIL_CLAMP_HIGH
+    z[phi == 0.0] = TAIL_CLAMP_LOW
+    z[x == 0.0] = 0.0
+    return z
 
 
 def static_prediction(transition: np.ndarray, prior: np.ndarray) -> np.ndarray:
