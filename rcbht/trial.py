@@ -109,6 +109,7 @@ def find_trials(paths: Iterable[Path | str]) -> list[Path]:
     own sub-folders are not searched. A path that does not exist raises ``FileNotFoundError``.
     """
     found: set[Path] = set()
+    seen: set[Path] = set()  # resolved folders already searched (symbolic-link cycles)
     for p in paths:
         p = Path(p)
         if not p.exists():
@@ -118,6 +119,10 @@ def find_trials(paths: Iterable[Path | str]) -> list[Path]:
         stack = [p]
         while stack:
             d = stack.pop()
+            real = d.resolve()
+            if real in seen:
+                continue
+            seen.add(real)
             if is_trial_dir(d):
                 found.add(d)
                 continue

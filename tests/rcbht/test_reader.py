@@ -154,6 +154,10 @@ def test_find_trials(tmp_path):
     assert find_trials([a, tmp_path / "root"]) == sorted([a, b])
     assert find_trials([a]) == [a]
     assert find_trials([tmp_path / "root" / "notes.txt"]) == []
+    (tmp_path / "root" / "group" / "loop").symlink_to(tmp_path / "root")  # cycle: no hang
+    assert find_trials([tmp_path / "root"]) == sorted([a, b])
+    with pytest.raises(FileNotFoundError):
+        find_trials([tmp_path / "missing"])
 
 
 def test_profiles():
