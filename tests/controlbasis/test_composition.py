@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from controlbasis import (
     QPResolver,
@@ -158,3 +160,30 @@ def test_compound_reports_member_states(panda):
 def _rot_x(a):
     c, s = np.cos(a), np.sin(a)
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(
+    st.integers(1, 6),
+    st.integers(0, 2**32 - 1),
+    st.floats(1e-3, 1e3),
+)
+def test_projections_hold_for_random_task_jacobians(rows, seed, scale):
+    """Property: for any (possibly rank-deficient, badly scaled) dominant Jacobian, the task
+    projection leaves J v unchanged and the gradient projection is orthogonal to u."""
+    from controlbasis import ControlCommand
+    from controlbasis.controller import _unit_row
+
+    rng = np.random.default_rng(seed)
+    n = 7
+    J = rng.normal(size=(rows, n)) * scale
+    if rows > 2:
+        J[-1] = J[0] + 1e-3 * J[1]  # nearly dependent rows: the Cholesky path must hand over
+    v = rng.normal(size=n)
+    u = rng.normal(size=n)
+    cmd = ControlCommand(u, "0", {}, J, lambda: _unit_row(u), gram=(J, J @ J.T))
+    p = cmd.project_nullspace(v)
+    assert np.linalg.norm(J @ p) <= 1e-9 * max(1.0, np.linalg.norm(J) * np.linalg.norm(v))
+    U = cmd.update_rows
+    q = v - U.T @ (U @ v)
+    assert abs(u @ q) <= 1e-12 * np.linalg.norm(u) * np.linalg.norm(v)
