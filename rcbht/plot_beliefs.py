@@ -101,12 +101,17 @@ def plot_hlb_beliefs(trace: BeliefTrace, thresholds: Mapping[str, float], window
     ax.set_ylim(0, 1.08)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("HLB belief B(t)")
-    title = f"HLB beliefs and SVL thresholds — {trace.trial}"
+    title = f"HLB beliefs and SVL thresholds\n{trace.trial}"
     if verdict is not None:
         title += f": {verdict['verdict']}"
         if verdict.get("failed_state"):
             title += f" (failed state {verdict['failed_state']})"
-    ax.set_title(title, fontsize=10)
+        notes = [f"{st}: {verdict['beliefs'][st]['status']}" for st in STATES
+                 if verdict["beliefs"][st]["status"] in ("unreached", "degenerate")]
+        if notes:
+            ax.text(0.01, 0.97, "; ".join(notes), transform=ax.transAxes, va="top",
+                    fontsize=8, color="grey")
+    ax.set_title(title, fontsize=9)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
