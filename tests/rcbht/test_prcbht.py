@@ -231,3 +231,17 @@ def test_paper_thresholds_through_our_taxonomy(shared_data):
     for s in STATES:
         assert ours.thresholds_[s] == pytest.approx(oracle.thresholds_[s], abs=1e-9)
         assert abs(ours.thresholds_[s] - PAPER_THRESHOLDS[s]) <= 0.05
+
+
+def test_belief_plots_are_written(tmp_path):
+    from rcbht.plot_beliefs import plot_hlb_beliefs, plot_llb_beliefs
+
+    rng = np.random.default_rng(5)
+    model = PRCBHT("paper-2012").fit([make_trial(f"s{i}", rng) for i in range(3)])
+    for trial in (make_trial("ok", rng), make_trial("f", times=(0.0, 1.0), t_end=1.8)):
+        tr = model.trace(trial)
+        a = plot_llb_beliefs(tr, tmp_path / f"{trial.name}_llb.png")
+        b = plot_hlb_beliefs(tr, model.thresholds_, model.settings_.window,
+                             tmp_path / f"{trial.name}_hlb.png", model.judge(tr))
+        assert a.stat().st_size > 5000 and b.stat().st_size > 5000
+    assert not list(tmp_path.glob("*.tmp.png"))
