@@ -22,6 +22,7 @@ State times, as the original (spec §2.2, E-49; ``../shared/data/hiro_sim/README
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -160,10 +161,30 @@ def _to_float(path: Path, lineno: int, token: str) -> float:
     return value
 
 
+def _load_clean(path: Path, min_samples: int) -> np.ndarray | None:
+    """NumPy's C parser for a well-formed file; None when anything needs a closer look."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            data = np.loadtxt(path, dtype=np.float64, comments=None, ndmin=2)
+    except (ValueError, UserWarning, UnicodeDecodeError):
+        return None
+    if (data.shape[0] < max(min_samples, 1) or data.shape[1] < N_WRENCH_COLUMNS
+            or not np.isfinite(data[:, :N_WRENCH_COLUMNS]).all()
+            or not (np.diff(data[:, 0]) > 0.0).all()):
+        return None
+    return data
+
+
 def read_wrench(path: Path | str, min_samples: int = 6) -> tuple[np.ndarray, np.ndarray]:
     """Parse a wrench file: (time_s (n,), wrench (n, 6)). Columns past the 7th are ignored
     (as the original), but every line must have the same number of columns (>= 7)."""
     path = Path(path)
+    data = _load_clean(path, min_samples)
+    if data is not None:
+        return (np.ascontiguousarray(data[:, 0]),
+                np.ascontiguousarray(data[:, 1:N_WRENCH_COLUMNS]))
+    # Line by line, to name the defect and its line.
     rows = _read_lines(path)
     n_cols = len(rows[0][1])
     if n_cols < N_WRENCH_COLUMNS:
