@@ -59,27 +59,33 @@ def bench_layers(trials: list[Trial], repeats: int = 3) -> dict:
     ``trials_per_s`` counts every repeat."""
     profile = get_profile("rcbht-2016")
     analyze(trials[0], profile)  # warm-up (imports, caches)
-    per_trial, sizes = [], []
+    per_trial, per_trial_cpu, sizes = [], [], []
     start = time.perf_counter()
     for trial in trials:
-        best = float("inf")
+        best = best_cpu = float("inf")
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 analyze(trial, profile)
             except Exception:
                 break
             best = min(best, time.perf_counter() - t0)
+            best_cpu = min(best_cpu, time.process_time() - c0)
         if best < float("inf"):
             per_trial.append(best)
+            per_trial_cpu.append(best_cpu)
             sizes.append(trial.n_samples)
     total = time.perf_counter() - start
     near_2000 = [t for t, n in zip(per_trial, sizes, strict=True) if 1800 <= n <= 2200]
+    near_2000_cpu = [t for t, n in zip(per_trial_cpu, sizes, strict=True) if 1800 <= n <= 2200]
     return {
         "layers_median_ms": _median_ms(per_trial),
         "trials_per_s": round(len(per_trial) * repeats / total, 2),
         "n_trials": len(per_trial),
         "layers_median_ms_2000": _median_ms(near_2000) if near_2000 else None,
+        # CPU time of this process: what the wall figures tend to on an idle machine
+        "layers_median_cpu_ms": _median_ms(per_trial_cpu),
+        "layers_median_cpu_ms_2000": _median_ms(near_2000_cpu) if near_2000_cpu else None,
         "n_trials_2000": len(near_2000),
         "median_samples": int(statistics.median(sizes)),
     }
