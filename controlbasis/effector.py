@@ -18,9 +18,9 @@ class Effector:
     """A named subset of 1-DoF joints of `model`; every other joint is held where it is.
 
     Commands of controllers using this effector are vectors over `joint_names`, in that order
-    (rad/s or m/s). Limits default to the URDF's and may be tightened (never widened beyond
-    what the caller passes) with `position_lower/position_upper/velocity_limit` over the same
-    joints. E.g. HIRO's right arm:
+    (rad/s or m/s). Limits default to the URDF's; `position_lower`, `position_upper` and
+    `velocity_limit` (over the same joints) replace them; a `QPResolver` reads them once, when
+    it is built. E.g. HIRO's right arm:
     ``Effector(model, [f"RARM_JOINT{i}" for i in range(6)])``.
     """
 

@@ -114,7 +114,6 @@ class QPResolver:
         self.eps = float(eps)
         n = effector.size
         self._n = n
-        self._triu = np.triu_indices(n)
         # CSC order of a dense upper triangle: column by column, rows 0..j
         cols, rows = np.meshgrid(np.arange(n), np.arange(n))
         keep = rows <= cols
@@ -154,13 +153,6 @@ class QPResolver:
             raise  # programming errors (wrong sizes, bad wrench source) surface at once
         except Exception as exc:  # noqa: BLE001 - the loop must keep running
             return self._fail(q, None, StepStatus.INVALID_COMMAND, f"controller raised {exc!r}")
-        if not self.model.q_finite:
-            positions = self.effector.positions(q)
-            names = self.effector.joint_names
-            bad = [names[i] for i in np.flatnonzero(~np.isfinite(positions))]
-            bad = bad or ["(joints outside the effector)"]
-            reason = f"q: non-finite joint positions: {', '.join(bad)}; holding last command"
-            return self._fail(q, command, StepStatus.INVALID_INPUT, reason)
         return self.solve(command, q)
 
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
@@ -186,6 +178,13 @@ class QPResolver:
         """Resolve an already evaluated `command` at configuration `q`."""
         n = self._n
         dq_cmd = command.dq
+        if not all_finite(q):
+            positions = self.effector.positions(q)
+            names = self.effector.joint_names
+            bad = [names[i] for i in np.flatnonzero(~np.isfinite(positions))]
+            bad = bad or ["(joints outside the effector)"]
+            reason = f"q: non-finite joint positions: {', '.join(bad)}; holding last command"
+            return self._fail(q, command, StepStatus.INVALID_INPUT, reason)
         if dq_cmd.shape != (n,) or not all_finite(dq_cmd):
             reason = "command is not a finite vector"
             return self._fail(q, command, StepStatus.INVALID_COMMAND, reason)
