@@ -181,14 +181,14 @@ def _arm_shapes(side: float) -> dict[str, list]:
         "LINK3": [Box((0.06, 0.06, 0.20), (-0.005, 0.0, -0.13))],
         "LINK4": [Cylinder(0.035, 0.07, (0.0, 0.0, 0.0), (math.pi / 2, 0.0, 0.0)),
                   Box((0.05, 0.05, 0.07), (-0.02, 0.0, -0.05))],
-        "LINK5": [Cylinder(0.03, 0.03, (-0.015, 0.0, 0.0), (0.0, math.pi / 2, 0.0))],
+        "LINK5": [Cylinder(0.022, 0.02, (-0.01, 0.0, 0.0), (0.0, math.pi / 2, 0.0))],
     }
 
 
 # gripper stand-in in RARM_LINK5 (hiro.md 5.2 bbox x -0.051..0, y +-0.040, z -0.0565..0.097),
 # kept clear of the male part (x -0.0567..-0.0425) so that the picture shows the part
-_GRIPPER = [Box((0.012, 0.08, 0.15), (-0.036, 0.0, 0.020)),
-            Box((0.02, 0.05, 0.05), (-0.020, 0.0, 0.07))]
+_GRIPPER = [Box((0.010, 0.024, 0.05), (-0.037, 0.0, 0.03)),
+            Box((0.03, 0.03, 0.03), (-0.018, 0.0, 0.04))]
 
 HEADER = """HIRO (Kawada HIRO, 15 DoF: chest yaw, head yaw/pitch, two 6-DoF arms), written for
 snapsense by robots/hiro.py from shared/spec/hiro.md. Regenerate with

@@ -15,8 +15,8 @@ from robots import hiro
 
 VIEWS = {
     # camera target offset from the tray frame F (m), distance, yaw, pitch (deg)
-    "side": ((0.0, 0.0, 0.01), 0.32, 50.0, -22.0),
-    "close": ((0.0, 0.0, 0.0), 0.13, 35.0, -25.0),
+    "side": ((0.0, 0.0, 0.01), 0.22, 0.0, -12.0),
+    "close": ((0.0, 0.0, 0.0), 0.11, 20.0, -15.0),
     "robot": ((-0.15, 0.0, 0.25), 1.3, 40.0, -20.0),
 }
 

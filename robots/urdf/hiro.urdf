@@ -77,8 +77,8 @@ inertial only because PyBullet would otherwise give each of them 1 kg.
   </link>
   <link name="RARM_LINK5">
     <inertial><origin xyz="-0.04847597 3.2e-06 -0.03889875" rpy="0 0 0"/><mass value="1.05156"/><inertia ixx="0.00194072" ixy="-1.1e-07" ixz="-0.00042482" iyy="0.00209392" iyz="-1.2e-07" izz="0.00035788"/></inertial>
-    <visual><origin xyz="-0.015 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.03"/></geometry><material name="dark"/></visual>
-    <collision><origin xyz="-0.015 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.03"/></geometry></collision>
+    <visual><origin xyz="-0.01 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.022" length="0.02"/></geometry><material name="dark"/></visual>
+    <collision><origin xyz="-0.01 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.022" length="0.02"/></geometry></collision>
   </link>
   <link name="LARM_LINK0">
     <inertial><origin xyz="-0.00226388 -0.00521383 0.01560807" rpy="0 0 0"/><mass value="1.32626"/><inertia ixx="0.00207537" ixy="0.00011276" ixz="8.927e-05" iyy="0.00240295" iyz="-4.57e-05" izz="0.00141912"/></inertial>
@@ -109,14 +109,14 @@ inertial only because PyBullet would otherwise give each of them 1 kg.
   </link>
   <link name="LARM_LINK5">
     <inertial><origin xyz="-0.04847597 -3.2e-06 -0.03889875" rpy="0 0 0"/><mass value="1.05156"/><inertia ixx="0.00194072" ixy="1.1e-07" ixz="-0.00042482" iyy="0.00209392" iyz="1.2e-07" izz="0.00035788"/></inertial>
-    <visual><origin xyz="-0.015 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.03"/></geometry><material name="dark"/></visual>
-    <collision><origin xyz="-0.015 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.03"/></geometry></collision>
+    <visual><origin xyz="-0.01 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.022" length="0.02"/></geometry><material name="dark"/></visual>
+    <collision><origin xyz="-0.01 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.022" length="0.02"/></geometry></collision>
   </link>
   <!-- wrist F/T sensor frame; carries the gripper stand-in (visual) -->
   <link name="r_wrist_ft">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/><inertia ixx="1e-12" ixy="0" ixz="0" iyy="1e-12" iyz="0" izz="1e-12"/></inertial>
-    <visual><origin xyz="-0.036 0 0.02" rpy="0 0 0"/><geometry><box size="0.012 0.08 0.15"/></geometry><material name="dark"/></visual>
-    <visual><origin xyz="-0.02 0 0.07" rpy="0 0 0"/><geometry><box size="0.02 0.05 0.05"/></geometry><material name="dark"/></visual>
+    <visual><origin xyz="-0.037 0 0.03" rpy="0 0 0"/><geometry><box size="0.01 0.024 0.05"/></geometry><material name="dark"/></visual>
+    <visual><origin xyz="-0.018 0 0.04" rpy="0 0 0"/><geometry><box size="0.03 0.03 0.03"/></geometry><material name="dark"/></visual>
   </link>
   <link name="l_wrist_ft">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/><inertia ixx="1e-12" ixy="0" ixz="0" iyy="1e-12" iyz="0" izz="1e-12"/></inertial>
