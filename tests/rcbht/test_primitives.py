@@ -15,6 +15,8 @@ from rcbht.fidelity import read_stages, segments_identical, stage
 from rcbht.labels import BNEG, BPOS, CONS, MNEG, MPOS, NIMP, PIMP, SNEG, SPOS
 from rcbht.primitives import (
     PrimitiveError,
+    _fma,
+    _fma_many,
     _polyfit_windows,
     axis_domain,
     axis_thresholds,
@@ -296,6 +298,21 @@ def test_batched_fits_equal_per_window_lapack_bit_for_bit():
     for i in range(600):
         s0, e0 = int(starts[i]), int(starts[i] + lengths[i])
         assert (slopes[i], icpts[i]) == polyfit_octave(t[s0:e0], y2[axes[i], s0:e0])
+
+
+def test_fused_multiply_add_is_correctly_rounded():
+    from fractions import Fraction
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    a = rng.normal(size=n) * 10.0 ** rng.integers(-5, 5, n)
+    b = rng.normal(size=n) * 10.0 ** rng.integers(-5, 5, n)
+    c = -(a * b) * (1 + rng.normal(size=n) * 10.0 ** rng.integers(-17, -1, n))  # cancellation
+    c[::3] = rng.normal(size=c[::3].shape)
+    got = _fma_many(a, b, c)
+    for i in range(n):
+        exact = float(Fraction(float(a[i])) * Fraction(float(b[i])) + Fraction(float(c[i])))
+        assert got[i] == exact and _fma(float(a[i]), float(b[i]), float(c[i])) == exact
 
 
 @pytest.mark.parametrize("numerics", ["octave", "fast"])
