@@ -41,6 +41,8 @@ from rcbht.training import StateTables, TrainingError, shipped_tables, train_tab
 FORMAT = "snapsense-prcbht"
 FORMAT_VERSION = 1
 LLB_SOURCES = ("taxonomy", "octave")
+BUNDLED_MODEL = "models/prcbht_default.json"
+"""Package-relative path of the bundled model (``rcbht train ... --out`` rebuilds it)."""
 
 
 class ModelError(ValueError):
@@ -416,3 +418,24 @@ def cross_validate(trials: Sequence[LLBTrial], labels: Sequence[bool], base: PRC
                "scores": [{**{n: getattr(g, n) for n in (*CV_GRID, "tables")}, "score": sc}
                           for g, sc in zip(grid, scores, strict=True)]}
     return chosen, results
+
+
+# ---------------------------------------------------------------------------------------------
+# The bundled model
+
+def bundled_model_path() -> Path:
+    """``rcbht/models/prcbht_default.json`` inside the installed package."""
+    from importlib import resources
+
+    return Path(str(resources.files("rcbht").joinpath(BUNDLED_MODEL)))
+
+
+def load_bundled() -> PRCBHT:
+    """The bundled pRCBHT model; without the file, the shipped tables (Appendix D) with the
+    paper's thresholds (~0.27 / 0.51 / 0.74)."""
+    path = bundled_model_path()
+    if path.is_file():
+        return PRCBHT.load(path)
+    from rcbht.svl import PAPER_THRESHOLDS
+
+    return PRCBHT.from_shipped_tables(PAPER_THRESHOLDS)

@@ -9,11 +9,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from importlib import resources
 from pathlib import Path
 
-BUNDLED_MODEL = "models/prcbht_default.json"
-"""Package-relative path of the bundled model that ``rcbht verify`` uses without --model."""
+from rcbht.prcbht import BUNDLED_MODEL, bundled_model_path  # noqa: F401 - re-exported
+
 BUNDLED_COMMAND = ("rcbht train ../shared/data/hiro_sim --profile shipped-2012 "
                    "--source SIM_HIRO_ONE_SA_SUCCESS --successes 7 "
                    "--out rcbht/models/prcbht_default.json")
@@ -23,10 +22,6 @@ def _error(msg: str):
     from rcbht.cli import CommandError
 
     return CommandError(msg)
-
-
-def bundled_model_path() -> Path:
-    return Path(str(resources.files("rcbht").joinpath(BUNDLED_MODEL)))
 
 
 def _trial_dirs(paths: list[str]) -> list[Path]:
