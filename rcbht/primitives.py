@@ -494,6 +494,10 @@ def segment_raw(time_s: np.ndarray, values: np.ndarray, profile: Profile,
         raise ValueError(f"segmentation needs at least 2 samples, got {t.shape[0]}")
     if numerics not in ("octave", "fast"):
         raise ValueError(f"numerics must be 'octave' or 'fast', not {numerics!r}")
+    if not (np.isfinite(t).all() and np.isfinite(y2).all()):
+        raise ValueError("time_s and values must be finite")
+    if not (np.diff(t) > 0).all():
+        raise ValueError("time_s must be strictly increasing")
     table = _window_table(t, y2, params)
     vdm = vandermonde(t)
     per_axis = [np.array(_scan_axis(t, y2[j], j, table, params, vdm), dtype=np.float64)

@@ -200,6 +200,16 @@ def test_alternating_signal_first_window_special_case():
     assert second[5] == pytest.approx(-85.714, abs=1e-3) and second[6] == NIMP
 
 
+def test_bad_arrays_are_rejected():
+    t = np.arange(10) * 0.005
+    with pytest.raises(ValueError, match="finite"):
+        segment_axis(t, np.r_[np.ones(9), np.nan], 0, 1.0, P16)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        segment_axis(np.r_[t[:5], t[:5]], np.ones(10), 0, 1.0, P16)
+    with pytest.raises(ValueError, match="numerics"):
+        segment_axis(t, np.ones(10), 0, 1.0, P16, numerics="matlab")
+
+
 def test_small_noise_windows_always_pass():
     t = np.arange(24) * 0.005
     y = 3.0 + np.array([-0.002, 0.002] * 12)
