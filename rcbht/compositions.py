@@ -464,9 +464,14 @@ def compose_axis(prims: np.ndarray, state_vector: np.ndarray,
     first = pair_primitives(prims, params)
     stages = [first]
     rows = first.tolist()
-    for _ in range(params.cleanup_cycles):
+    for k in range(params.cleanup_cycles):
         rows = _clean_up_rows(rows, state_vector, params)
         stages.append(np.array(rows, dtype=np.float64).reshape(-1, 11))
+        if np.array_equal(stages[-1], stages[-2]):
+            # a fixed point: clean-up is a pure function of (table, SD), so the remaining
+            # calls would change nothing
+            stages.extend([stages[-1]] * (params.cleanup_cycles - k - 1))
+            break
     return CompositionResult(tuple(stages))
 
 
