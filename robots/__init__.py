@@ -7,6 +7,7 @@ Public API (see each module's docstring for frames, units and sign conventions):
   `FEMALE_FRAME_IN_WAIST`, `TCP_IN_RARM_LINK5`.
 - `robots.kinematics.HiroKinematics`: Pinocchio FK / IK of any frame.
 - `robots.parts`: `CoverTrayParams` (1/2/4 cantilever snaps), `write_part_urdfs`.
+- `robots.annular`: `AnnularCapParams` (round cap with a ring bead, same generator).
 - `robots.snaps`: `HookProfile`, `HookSite`, `CatchSpec`, `SnapParameterError`.
 - `robots.world`: `SnapWorld`, `WorldConfig`.
 - `robots.trials`: `run_straight_insertion`, `insertion_signature`.

@@ -28,9 +28,11 @@ hulls on child links are inflated by 1 mm, seams cost sharpness, contact points 
   authors' real insertion forces (parts.md 7, reading 3) and keeps the straight 4-snap push
   of the tests below 100 N.
 
-New snap templates (annular, torsional) reuse `robots.snaps.HookProfile` / `HookSite` /
-`CatchSpec` and the shared writers `write_male_urdf` / `write_female_urdf`: a template only
+New snap templates reuse `robots.snaps.HookProfile` / `HookSite` / `CatchSpec` and the
+shared writers `male_urdf_text` / `female_urdf_text` / `write_part_urdfs`: a template only
 supplies its body boxes, hook sites and catch boxes (see `SnapTemplate`).
+`robots.annular.AnnularCapParams` (round cap, continuous ring bead) is the second template;
+a torsional snap would be a HookProfile(joint="hinge") site with its own catch boxes.
 """
 
 from __future__ import annotations
