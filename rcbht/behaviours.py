@@ -298,11 +298,18 @@ def _r1_time_context_paper(rows: list[list[float]], p: BehaviourParams) -> None:
             index += 1
 
 
-def _pairwise(rows: list[list[float]], test, label_of) -> None:
-    """A for-loop pass over adjacent pairs (r fixed at the start): merge where ``test``."""
+def _pairwise(rows: list[list[float]], test, label_of, first=None, second=None) -> None:
+    """A for-loop pass over adjacent pairs (r fixed at the start): merge where ``test``.
+
+    ``first``/``second``: label sets that must both occur for any pair to match (a shortcut
+    that skips the loop; it changes no result)."""
+    if first is not None:
+        present = {r[COL_LABEL] for r in rows}
+        if present.isdisjoint(first) or present.isdisjoint(second):
+            return
     for index in range(len(rows) - 1):
         x, y = rows[index], rows[index + 1]
-        if test(int(x[COL_LABEL]), int(y[COL_LABEL]), x, y):
+        if test(x[COL_LABEL], y[COL_LABEL], x, y):
             _merge(rows, index, label_of(x))
 
 
@@ -320,16 +327,16 @@ def refine(llbs: np.ndarray, params: BehaviourParams) -> np.ndarray:
 
     # R2: PS/PL in either order -> AL (both tests on the amplitude column, as coded: E-28).
     def r2(a, b, x, y):
-        return ({a, b} == {PS, PL}
+        return (((a == PS and b == PL) or (a == PL and b == PS))
                 and _similar(x[COL_AVG_AMP], y[COL_AVG_AMP], p.amp_window_ps_pl)
                 and _similar(x[COL_AVG_AMP], y[COL_AVG_AMP], p.mag_window_ps_pl))
-    _pairwise(rows, r2, lambda x: AL)
+    _pairwise(rows, r2, lambda x: AL, (PS,), (PL,))
     rows = _delete_empty_rows(rows)
 
     # R3: SH/AL pairs whose second amplitude is smaller -> AL.
     def r3(a, b, x, y):
         return a in (SH, AL) and b in (SH, AL) and y[COL_AVG_AMP] < x[COL_AVG_AMP]
-    _pairwise(rows, r3, lambda x: AL)
+    _pairwise(rows, r3, lambda x: AL, (SH, AL), (SH, AL))
     rows = _delete_empty_rows(rows)
 
     # R4: repeated labels, until a sweep merges nothing.
@@ -350,7 +357,7 @@ def refine(llbs: np.ndarray, params: BehaviourParams) -> np.ndarray:
             p.r5_both_orders and a in (PS, PL) and b in (AL, SH))
         return (order and _similar(x[COL_AVG_AMP], y[COL_AVG_AMP], p.amp_window_align_ps_pl)
                 and _similar(x[COL_AVG_MAG], y[COL_AVG_MAG], p.mag_window_align_ps_pl))
-    _pairwise(rows, r5, lambda x: AL)
+    _pairwise(rows, r5, lambda x: AL, (AL, SH), (PS, PL))
     rows = _delete_empty_rows(rows)
 
     # R6: FX next to PS/PL/AL/SH with similar amplitude and magnitude -> FX (code only).
@@ -361,7 +368,7 @@ def refine(llbs: np.ndarray, params: BehaviourParams) -> np.ndarray:
             return (((a in moving and b == FX) or (a == FX and b in moving))
                     and _similar(x[COL_AVG_AMP], y[COL_AVG_AMP], p.amp_window_fix)
                     and _similar(x[COL_AVG_MAG], y[COL_AVG_MAG], p.mag_window_fix))
-        _pairwise(rows, r6, lambda x: FX)
+        _pairwise(rows, r6, lambda x: FX, (FX,), moving)
     rows = _delete_empty_rows(rows)
     return _to_array(rows)
 
