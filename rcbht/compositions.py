@@ -96,44 +96,37 @@ _RISE_PAIRS = frozenset({
 })
 
 
-def _table_cell(t1: str, t2: str, l1: int, l2: int, table: str) -> tuple[int, int, int, bool]:
-    """(class, glabel1, glabel2 when accepted, tested) for a primitive pair (spec §4.3)."""
-    paper = table == "paper-2012"
-    if t1 == _POS:
-        return {
-            _POS: (MC_I, l1, l2, True), _NEG: (MC_A, l1, l2, True),
-            _CONST: (MC_I, l1, l2, True), _PIMP: (MC_PC, l1, PIMP, False),
-            _NIMP: (MC_NC, l1, NIMP, False)}[t2]
-    if t1 == _NEG:
-        return {
-            _POS: (MC_A, l1, l2, True), _NEG: (MC_D, l1, l2, True),
-            _CONST: (MC_D, l1, l2, True), _PIMP: (MC_PC, l1, PIMP, False),
-            _NIMP: (MC_NC, l1, NIMP, False)}[t2]
-    if t1 == _CONST:
-        return {
-            _POS: (MC_I, l1, MPOS, True), _NEG: (MC_D, l1, MNEG, True),
-            _CONST: (MC_K, l1, l2, True), _PIMP: (MC_PC, l1, PIMP, False),
-            _NIMP: (MC_NC, l1, NIMP, False)}[t2]
-    if t1 == _PIMP:
-        if paper:
-            return {
-                _POS: (MC_PC, l1, MPOS, False), _NEG: (MC_PC, l1, l2, False),
-                _CONST: (MC_PC, l1, l2, False), _PIMP: (MC_U, l1, l2, False),
-                _NIMP: (MC_C, l1, NIMP, False)}[t2]
-        return {
-            _POS: (MC_PC, l1, MPOS, False), _NEG: (MC_C, l1, MNEG, False),
-            _CONST: (MC_PC, l1, l2, False), _PIMP: (MC_PC, l1, MPOS, False),
-            _NIMP: (MC_C, l1, NIMP, False)}[t2]
-    # nimp first
-    if paper:
-        return {
-            _POS: (MC_NC, l1, l2, False), _NEG: (MC_NC, l1, MNEG, False),
-            _CONST: (MC_NC, l1, l2, False), _PIMP: (MC_C, l1, PIMP, False),
-            _NIMP: (MC_U, l1, l2, False)}[t2]
-    return {
-        _POS: (MC_C, l1, MPOS, False), _NEG: (MC_NC, l1, MNEG, False),
-        _CONST: (MC_NC, l1, l2, False), _PIMP: (MC_C, l1, PIMP, False),
-        _NIMP: (MC_NC, l1, NIMP, False)}[t2]
+def _build_cells(table: str) -> dict[tuple[str, str], tuple[int, int, bool]]:
+    """(class, fixed glabel2 or 0 for the second primitive's own label, tested) for every pair
+    of primitive types (spec §4.3; "paper-2012": the paper's Table I)."""
+    cells = {
+        (_POS, _POS): (MC_I, 0, True), (_POS, _NEG): (MC_A, 0, True),
+        (_POS, _CONST): (MC_I, 0, True), (_POS, _PIMP): (MC_PC, 0, False),
+        (_POS, _NIMP): (MC_NC, 0, False),
+        (_NEG, _POS): (MC_A, 0, True), (_NEG, _NEG): (MC_D, 0, True),
+        (_NEG, _CONST): (MC_D, 0, True), (_NEG, _PIMP): (MC_PC, 0, False),
+        (_NEG, _NIMP): (MC_NC, 0, False),
+        (_CONST, _POS): (MC_I, MPOS, True), (_CONST, _NEG): (MC_D, MNEG, True),
+        (_CONST, _CONST): (MC_K, 0, True), (_CONST, _PIMP): (MC_PC, 0, False),
+        (_CONST, _NIMP): (MC_NC, 0, False),
+        (_PIMP, _POS): (MC_PC, MPOS, False), (_PIMP, _NEG): (MC_C, MNEG, False),
+        (_PIMP, _CONST): (MC_PC, 0, False), (_PIMP, _PIMP): (MC_PC, MPOS, False),
+        (_PIMP, _NIMP): (MC_C, 0, False),
+        (_NIMP, _POS): (MC_C, MPOS, False), (_NIMP, _NEG): (MC_NC, MNEG, False),
+        (_NIMP, _CONST): (MC_NC, 0, False), (_NIMP, _PIMP): (MC_C, 0, False),
+        (_NIMP, _NIMP): (MC_NC, 0, False),
+    }
+    if table == "paper-2012":
+        cells[(_PIMP, _NEG)] = (MC_PC, 0, False)
+        cells[(_PIMP, _PIMP)] = (MC_U, 0, False)
+        cells[(_NIMP, _POS)] = (MC_NC, 0, False)
+        cells[(_NIMP, _NIMP)] = (MC_U, 0, False)
+    elif table != "rcbht-2016":
+        raise ValueError(f"unknown Table I variant {table!r}; valid: rcbht-2016, paper-2012")
+    return cells
+
+
+_CELLS = {name: _build_cells(name) for name in ("rcbht-2016", "paper-2012")}
 
 
 # Class of a 1-primitive composition (pair rejected by the similarity test), by first type.
@@ -144,42 +137,45 @@ def pair_primitives(prims: np.ndarray, params: CompositionParams) -> np.ndarray:
     """Pairing pass (spec §4.1-§4.5): primitives (statData, m × 7) → ``motComps`` pass 0."""
     p = np.asarray(prims, dtype=np.float64).reshape(-1, 7).tolist()
     r = len(p)
+    types = [_ptype(row[_P_LABEL]) for row in p]
+    cells = _CELLS.get(params.table) or _build_cells(params.table)
     out: list[list[float]] = []
     amp_hi, amp_lo = params.pair_amplitude_ratio, 1.0 / params.pair_amplitude_ratio
     len_hi, len_lo = params.pair_length_ratio, 1.0 / params.pair_length_ratio
+    inf = math.inf
     index = 0
     while index < r:
         m = index + 1 if index + 1 < r else index
         x, y = p[index], p[m]
-        t1, t2 = _ptype(x[_P_LABEL]), _ptype(y[_P_LABEL])
-        l1, l2 = int(x[_P_LABEL]), int(y[_P_LABEL])
-        amp_ratio = _div(y[_P_MAX] - y[_P_MIN], x[_P_MAX] - x[_P_MIN])
-        p1 = x[_P_FINISH] - x[_P_START]
-        p2 = y[_P_FINISH] - y[_P_START]
-        if p1 == 0.0 or p2 == 0.0 or math.isinf(p1) or math.isinf(p2):
+        t1, t2 = types[index], types[m]
+        x_avg, x_max, x_min, x_start, x_fin, _, l1 = x
+        y_avg, y_max, y_min, y_start, y_fin, _, l2 = y
+        p1 = x_fin - x_start
+        p2 = y_fin - y_start
+        if p1 == 0.0 or p2 == 0.0 or p1 == inf or p2 == inf:
             raise CompositionError(
                 f"primitive {index + 1} or {m + 1} has zero or infinite duration "
                 "(duplicated time stamps); the original stops without a class")
-        dur_ratio = p2 / p1
-        cls, g1, g2, tested = _table_cell(t1, t2, l1, l2, params.table)
+        cls, g2, tested = cells[(t1, t2)]
         if (t1, t2) in _RISE_PAIRS:
-            amplitude = abs(y[_P_MAX] - x[_P_MIN])
+            amplitude = abs(y_max - x_min)
         else:
-            amplitude = max(x[_P_MAX], y[_P_MAX]) - min(x[_P_MIN], y[_P_MIN])
-        rejected = tested and (
-            amp_ratio == 0.0 or amp_ratio == math.inf or amp_ratio > amp_hi
-            or amp_ratio < amp_lo or dur_ratio > len_hi or dur_ratio < len_lo)
+            amplitude = max(x_max, y_max) - min(x_min, y_min)
+        if tested:
+            amp_ratio = _div(y_max - y_min, x_max - x_min)
+            dur_ratio = p2 / p1
+            rejected = (amp_ratio == 0.0 or amp_ratio == inf or amp_ratio > amp_hi
+                        or amp_ratio < amp_lo or dur_ratio > len_hi or dur_ratio < len_lo)
+        else:
+            rejected = False
         if rejected:
-            cls = _REJECTED_CLASS[t1]
-            out.append([float(cls), x[_P_AVG], x[_P_MAX], amplitude, float(l1), float(l1),
-                        x[_P_START], x[_P_START], x[_P_FINISH], x[_P_FINISH],
-                        (x[_P_START] + x[_P_FINISH]) / 2])
+            out.append([float(_REJECTED_CLASS[t1]), x_avg, x_max, amplitude, l1, l1,
+                        x_start, x_start, x_fin, x_fin, (x_start + x_fin) / 2])
             index += 1
         else:
-            t1s, t2e = x[_P_START], y[_P_FINISH]
-            out.append([float(cls), (x[_P_AVG] + y[_P_AVG]) / 2, max(x[_P_MAX], y[_P_MAX]),
-                        amplitude, float(g1), float(g2), t1s, x[_P_FINISH], y[_P_START], t2e,
-                        (t1s + t2e) / 2])
+            out.append([float(cls), (x_avg + y_avg) / 2, max(x_max, y_max), amplitude, l1,
+                        float(g2) if g2 else l2, x_start, x_fin, y_start, y_fin,
+                        (x_start + y_fin) / 2])
             index = m + 1
     return np.array(out, dtype=np.float64).reshape(-1, 11)
 
@@ -334,26 +330,25 @@ def _c1_repeated_adjustments(rows, start, p: CompositionParams) -> list[list[flo
 
 
 def _c2_repeated_classes(rows) -> list[list[float]]:
-    while True:
-        merged = False
-        r = len(rows)
-        i = 0
-        while i <= r - 2:
-            j = i + 1
-            k = 0
-            cls = rows[i][CLS]
-            while j <= r - 1 and cls != MC_A and rows[j][CLS] == cls:
+    """C2: runs of one class (not ``a``) merged. The original repeats the sweep until it finds
+    nothing; merging keeps the run's class and runs are maximal, so one sweep is a fixed point."""
+    r = len(rows)
+    i = 0
+    merged = False
+    while i <= r - 2:
+        cls = rows[i][CLS]
+        j = i + 1
+        if cls != MC_A:
+            while j <= r - 1 and rows[j][CLS] == cls:
                 j += 1
-                k += 1
-            if k == 0:
-                i += 1
-            else:
-                _merge(rows, i, cls, False, False, k)
-                merged = True
-                i = i + 1 + k
-        rows = _delete_empty(rows)
-        if not merged:
-            return rows
+        k = j - i - 1
+        if k == 0:
+            i += 1
+        else:
+            _merge(rows, i, cls, False, False, k)
+            merged = True
+            i = i + 1 + k
+    return _delete_empty(rows) if merged else rows
 
 
 def _amplitude_gate(rows, i, p: CompositionParams) -> bool:

@@ -576,27 +576,26 @@ def _merge_primitives(rows: list[list[float]], i: int, k: int, params: Primitive
 
 
 def merge_repeated(raw: np.ndarray, params: PrimitiveParams) -> np.ndarray:
-    """Clean-up pass P1: runs of equal labels merged, until a sweep finds none."""
+    """Clean-up pass P1: runs of equal labels merged. The original repeats the sweep until it
+    finds none; a merged run keeps its label and runs are maximal, so one sweep suffices."""
     rows = _delete_empty(np.asarray(raw, dtype=np.float64).tolist())
-    while True:
-        merged_any = False
-        r = len(rows)
-        i = 0
-        while i <= r - 2:
-            j = i + 1
-            k = 0
-            while j <= r - 1 and rows[i][_LABEL] == rows[j][_LABEL]:
-                j += 1
-                k += 1
-            if k == 0:
-                i += 1
-            else:
-                _merge_primitives(rows, i, k, params)
-                merged_any = True
-                i = i + 1 + k
+    r = len(rows)
+    i = 0
+    merged = False
+    while i <= r - 2:
+        lbl = rows[i][_LABEL]
+        j = i + 1
+        while j <= r - 1 and rows[j][_LABEL] == lbl:
+            j += 1
+        k = j - i - 1
+        if k == 0:
+            i += 1
+        else:
+            _merge_primitives(rows, i, k, params)
+            merged = True
+            i = i + 1 + k
+    if merged:
         rows = _delete_empty(rows)
-        if not merged_any:
-            break
     return np.array(rows, dtype=np.float64).reshape(-1, 7)
 
 
