@@ -19,6 +19,7 @@ class WrenchPipeline:
                  noise_moment_Nm: float = 0.0, seed: int = 0):
         self.iir = iir
         self.noise = np.array([noise_force_N] * 3 + [noise_moment_Nm] * 3)
+        self._noisy = bool(np.any(self.noise > 0))
         self.rng = np.random.default_rng(seed)
         self.offset = np.zeros(6)
         self._x1 = np.zeros(6)
@@ -40,8 +41,7 @@ class WrenchPipeline:
             self._x1, self._y1 = x, y
         else:
             y = x
-        if np.any(self.noise > 0):
+        if self._noisy:
             y = y + self.rng.uniform(-1.0, 1.0, 6) * self.noise
         self.wrench_sensor = y
-        R = R_world_sensor
-        self.wrench_world = np.concatenate([R @ y[:3], R @ y[3:]])
+        self.wrench_world = (R_world_sensor @ y.reshape(2, 3).T).T.ravel()

@@ -245,7 +245,7 @@ class SnapWorld:
                                       physicsClientId=cid)
         p.changeConstraint(self.con, maxForce=c.constraint_max_force_N, physicsClientId=cid)
         self._spring_joints = self.wrist_joints + self.hook_joints
-        self._raw_period = np.zeros((self.n_sub, 6))
+        self._raw_rows: list = [(0.0,) * 6] * self.n_sub
         # PyBullet reports a joint's reaction moment about the child link's CoM (its inertial
         # frame), in the child link's axes (measured: test_free_hanging_tool_reads_its_weight)
         mount = Pose.from_xyz_rpy(*self.mount.part_in_sensor)
@@ -374,7 +374,6 @@ class SnapWorld:
         k_h = self.k_hook
         floor = 1e-5 * k_h * (1e-3 if self.parts.hook.joint == "slide" else 1e-2)
         nh = self._n_hooks
-        rows = self._raw_period
         hooks = self.hook_joints
         zeros = [0.0] * nh
         ones = [1.0] * nh
@@ -384,22 +383,32 @@ class SnapWorld:
         # interpolated (position linear, quaternion nlerp). Joint motion is linear within the
         # period, so the error is ~r dtheta^2 / 8: 3e-9 m at 0.05 rad/s, 3e-5 m at full speed.
         a = self._l5
-        b = self._fk_l5(q1) if not np.array_equal(q0, q1) else a
-        qa, qb = np.asarray(a.quat()), np.asarray(b.quat())
-        if qa @ qb < 0:
-            qb = -qb
-        for i in range(1, self.n_sub + 1):
-            s = i / self.n_sub
-            qi = qa + (qb - qa) * s
-            qi /= np.linalg.norm(qi)
-            p.changeConstraint(self.con, jointChildPivot=(a.p + (b.p - a.p) * s).tolist(),
-                               jointChildFrameOrientation=qi.tolist(), maxForce=maxf,
-                               physicsClientId=cid)
-            st = p.getJointStates(hand, self._spring_joints, physicsClientId=cid)
+        moving = not np.array_equal(q0, q1)
+        b = self._fk_l5(q1) if moving else a
+        if moving:
+            qa, qb = np.asarray(a.quat()), np.asarray(b.quat())
+            if qa @ qb < 0:
+                qb = -qb
+            s = np.arange(1, self.n_sub + 1)[:, None] / self.n_sub
+            quats = qa + (qb - qa) * s
+            quats /= np.sqrt(np.sum(quats * quats, axis=1))[:, None]
+            pivots = (a.p + (b.p - a.p) * s).tolist()
+            quats = quats.tolist()
+        else:
+            pivots = [a.p.tolist()] * self.n_sub
+            quats = [list(a.quat())] * self.n_sub
+        spring = self._spring_joints
+        sensor = self.sensor_joint
+        con = self.con
+        raw = []
+        for i in range(self.n_sub):
+            p.changeConstraint(con, jointChildPivot=pivots[i], jointChildFrameOrientation=quats[i],
+                               maxForce=maxf, physicsClientId=cid)
+            st = p.getJointStates(hand, spring, physicsClientId=cid)
             fw = [-kw * s[0] - cw * s[1] for kw, cw, s in zip(k_w, c_w, st[:nw], strict=True)]
             if explicit:   # wrist and hook springs as joint forces, one call
                 p.setJointMotorControlArray(
-                    hand, self._spring_joints, p.TORQUE_CONTROL,
+                    hand, spring, p.TORQUE_CONTROL,
                     forces=fw + [-k_h * s[0] - c_h * s[1] for s in st[nw:]], physicsClientId=cid)
             else:
                 p.setJointMotorControlArray(hand, self.wrist_joints, p.TORQUE_CONTROL,
@@ -410,20 +419,24 @@ class SnapWorld:
                                             positionGains=ones, velocityGains=zeros,
                                             physicsClientId=cid)
             p.stepSimulation(physicsClientId=cid)
-            rows[i - 1] = p.getJointState(hand, self.sensor_joint, physicsClientId=cid)[2]
+            raw.append(p.getJointState(hand, sensor, physicsClientId=cid)[2])
         self._l5 = b
         fl = p.getLinkState(hand, self.flange_link, computeForwardKinematics=1,
                             physicsClientId=cid)
         self._sensor = Pose.from_pos_quat(fl[4], fl[5])
-        # PyBullet reports the reaction about the part's CoM, in M axes, with the opposite sign
-        # of pivot.md 4.3 (calibrated in test_world.py::test_free_hanging_tool_reads_its_weight);
-        # move it to the sensor point, in sensor axes: f_S = R f_M, m_S = R m_M + p x f_S
+        self._raw_rows = raw
+        return self._to_sensor(np.mean(raw, axis=0))
+
+    def _to_sensor(self, w_m: np.ndarray) -> np.ndarray:
+        """PyBullet reports the reaction about the part's CoM, in M axes, with the opposite sign
+        of pivot.md 4.3 (calibrated in test_world.py::test_free_hanging_tool_reads_its_weight);
+        move it to the sensor point, in sensor axes: f_S = R f_M, m_S = R m_M + p x f_S.
+        Linear, so it applies to a mean as well as to each row."""
         R, pv = self._R_sm, self._p_sm
-        f = rows[:, :3] @ (-R.T)
-        m = rows[:, 3:] @ (-R.T) + np.cross(pv, f)
-        rows[:, :3] = f
-        rows[:, 3:] = m
-        return rows.mean(axis=0)
+        w_m = np.asarray(w_m, dtype=float)
+        f = -(w_m[..., :3] @ R.T)
+        m = -(w_m[..., 3:] @ R.T) + np.cross(pv, f)
+        return np.concatenate([f, m], axis=-1)
 
     def step(self, q_target_rad: Sequence[float] | None = None, *,
              qd_target_rad_s: Sequence[float] | None = None) -> None:
@@ -470,7 +483,7 @@ class SnapWorld:
     def wrench_sensor_physics_rate(self) -> np.ndarray:
         """The last control period's wrench at every physics step, (n_sub, 6), sensor frame,
         tared, unfiltered and noise-free (for signature analysis at 1 kHz)."""
-        return self._raw_period - self.sensor.offset
+        return self._to_sensor(np.asarray(self._raw_rows)) - self.sensor.offset
 
     def sensor_pose_world(self) -> Pose:
         """Pose of the sensor frame r_wrist_ft in W: the flange, i.e. RARM_LINK5 displaced by
