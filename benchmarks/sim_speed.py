@@ -10,8 +10,10 @@ springs, stepSimulation, sensor read) plus reading the wrench. Best of `--repeat
 Time is the process CPU time (`time.process_time`): the figure for one core, independent of
 other jobs sharing the machine (the dev machine is shared; wall time is reported beside it).
 
-Prints one JSON line: steps_per_s (physics steps per wall second), realtime_factor (simulated
-s per wall s), the same for the contact phase, and the settings.
+Prints one JSON line: steps_per_s (physics steps per CPU second), realtime_factor (simulated
+s per CPU s), the same for the contact phase, the settings, the wall-clock factor, the fast
+500 Hz / 20-iteration setting of snap-sim.md 9.5, and snap-sim's own scene run as a peer in
+the same process (its ratio says how much of the gap is the machine's load).
 """
 
 from __future__ import annotations
@@ -19,12 +21,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from robots import hiro
 from robots.kinematics import HiroKinematics
+from robots.parts import CoverTrayParams
+from robots.snaps import HookProfile
 from robots.transforms import Pose
 from robots.world import SnapWorld, WorldConfig
 
@@ -48,19 +54,12 @@ def joint_path(world: SnapWorld, kin: HiroKinematics, hold_s: float) -> tuple[li
     return [p[3:9] for p in path], 200 + int(t_touch / T)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--hold", type=float, default=1.0, help="seated hold after the push (s)")
-    ap.add_argument("--config", default="{}", help="WorldConfig overrides as JSON")
-    args = ap.parse_args()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    world = SnapWorld(config=WorldConfig(**json.loads(args.config)))
-    kin = HiroKinematics()
-    path, k_contact = joint_path(world, kin, args.hold)
+def time_world(world: SnapWorld, path: list, k_contact: int, repeats: int) -> tuple[float, float,
+                                                                                    bool]:
+    """Best (whole, contact-phase) CPU seconds over `repeats` runs, and the final verdict."""
     best_total = best_contact = float("inf")
     engaged = False
-    for _ in range(args.repeats):
+    for _ in range(repeats):
         world.reset(0)
         t_contact = 0.0
         t0 = time.process_time()
@@ -73,6 +72,59 @@ def main() -> None:
         best_total = min(best_total, t1 - t0)
         best_contact = min(best_contact, t1 - t_contact)
         engaged = world.ground_truth().engaged
+    return best_total, best_contact, engaged
+
+
+def snapsim_reference(repeats: int) -> float | None:
+    """Steps/s of snap-sim.md's own 4-hook scene (`snapscene.py`, 1 kHz, 50 iterations), run in
+    this process as a peer: it tells how loaded the machine is (snap-sim measured 17.6 k
+    steps/s on an idle core). None when ../shared is absent."""
+    root = os.environ.get("SNAPSENSE_SHARED") or str(
+        Path(__file__).resolve().parents[1].parent / "shared")
+    folder = Path(root) / "spec" / "snap-sim"
+    if not (folder / "snapscene.py").is_file():
+        return None
+    sys.path.insert(0, str(folder))
+    try:
+        import snapscene
+    finally:
+        sys.path.pop(0)
+    best = 0.0
+    for _ in range(repeats):
+        s = snapscene.Scene(n_hooks=4, log_contacts=False)
+        n = int(s.duration() / s.c["dt"])
+        t0 = time.process_time()
+        for _ in range(n):
+            s.step()
+            s.read()
+        best = max(best, n / (time.process_time() - t0))
+        s.close()
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--hold", type=float, default=1.0, help="seated hold after the push (s)")
+    ap.add_argument("--config", default="{}", help="WorldConfig overrides as JSON")
+    args = ap.parse_args()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    world = SnapWorld(config=WorldConfig(**json.loads(args.config)))
+    kin = HiroKinematics()
+    path, k_contact = joint_path(world, kin, args.hold)
+    best_total, best_contact, engaged = time_world(world, path, k_contact, args.repeats)
+    w0 = time.perf_counter()
+    for q in path:
+        world.step(q)
+    wall = time.perf_counter() - w0
+    # the fast setting of snap-sim.md 9.5: 500 Hz, 20 iterations (hooks 60 g for omega dt < 1)
+    fast = SnapWorld(CoverTrayParams(hook=HookProfile(mass_kg=0.06)),
+                     WorldConfig(physics_hz=500.0, control_hz=100.0, solver_iterations=20))
+    fast_path, fast_k = joint_path(fast, kin, args.hold)
+    fast_total, _, fast_engaged = time_world(fast, fast_path, fast_k, args.repeats)
+    fast_sim = len(fast_path) * fast.control_period_s
+    fast.close()
+    ref = snapsim_reference(args.repeats)
     n_steps = len(path) * world.n_sub
     sim_s = len(path) * world.control_period_s
     sim_contact = (len(path) - k_contact) * world.control_period_s
@@ -84,6 +136,11 @@ def main() -> None:
         "physics_hz": world.config.physics_hz, "control_hz": world.config.control_hz,
         "solver_iterations": world.config.solver_iterations, "simulated_s": round(sim_s, 3),
         "contact_s": round(sim_contact, 3), "engaged": engaged, "repeats": args.repeats,
+        "wall_realtime_factor": round(sim_s / wall, 2),
+        "fast_500hz_20it_realtime_factor": round(fast_sim / fast_total, 2),
+        "fast_engaged": fast_engaged,
+        "snapsim_reference_steps_per_s": None if ref is None else round(ref, 1),
+        "ratio_to_snapsim_reference": None if ref is None else round(n_steps / best_total / ref, 3),
         "load_avg_1min": round(os.getloadavg()[0], 2)}))
     world.close()
 
