@@ -9,8 +9,13 @@ from block statistics merged with Chan's pairwise update; a window whose R², SS
 lies within a relative ``1e-8`` of its threshold is re-decided with the oracle's numerics
 (spec §3.2 note 7: pivoted Householder QR, fused back substitution, left-to-right sums). The
 emitted segments' fits use those numerics too when ``numerics="octave"`` (the default), so the
-values are bit-identical with the Octave oracle; ``numerics="fast"`` takes the closed-form fit
-(values within a few ulp; decisions unchanged).
+values are bit-identical with the Octave oracle; they are computed for all segments of all axes
+at once (NumPy's stacked QR and products give the same bits as one LAPACK call per window, a
+property the tests check). ``numerics="fast"`` takes the closed-form fit (values within a few
+ulp, so some ``%.5f`` ties print differently; decisions unchanged).
+
+Everything is a pure function of arrays (no state between calls), so a streaming verifier can
+re-run any layer on a growing prefix.
 """
 
 from __future__ import annotations
