@@ -207,18 +207,27 @@ def compose(motcomps: np.ndarray, params: BehaviourParams) -> np.ndarray:
 # §5.3 merge and §5.2 refinement
 
 
-def _merge(rows: list[list[float]], index: int, label: int | None) -> None:
-    """``MergeLowLevelBehaviors(index, lbl, LBL_FLAG)``: absorb row index+1 into row index."""
+def _merge(rows: list[list[float]], index: int, label: int | None,
+           keep_mc_labels: bool = False) -> None:
+    """``MergeLowLevelBehaviors(index, lbl, LBL_FLAG)``: absorb row index+1 into row index.
+
+    ``keep_mc_labels`` is the fixed merge of ``paper-2012`` (E-27, E-30)."""
     x, y = rows[index], rows[index + 1]
     if label is not None:
         x[COL_LABEL] = float(label)
     x[COL_AV2] = y[COL_AV2]
     x[COL_AVG_MAG] = (x[COL_AVG_MAG] + y[COL_AVG_MAG]) / 2
-    x[COL_RMS1] = _mmax(x[COL_RMS1], x[COL_RMS2])
+    if keep_mc_labels:
+        x[COL_RMS2] = y[COL_RMS2]
+    else:
+        x[COL_RMS1] = _mmax(x[COL_RMS1], x[COL_RMS2])
     x[COL_AVG_RMS] = _mmax(x[COL_AVG_RMS], y[COL_AVG_RMS])
     x[COL_AMP2] = y[COL_AMP2]
     x[COL_AVG_AMP] = _mmax(x[COL_AVG_AMP], y[COL_AVG_AMP])
-    x[COL_MC1] = x[COL_MC2] = x[COL_LABEL]
+    if keep_mc_labels:
+        x[COL_MC2] = y[COL_MC2]
+    else:
+        x[COL_MC1] = x[COL_MC2] = x[COL_LABEL]
     x[COL_T1E] = x[COL_T2E]
     x[COL_T2S] = y[COL_T1S]
     x[COL_T2E] = y[COL_T2E]
@@ -288,17 +297,18 @@ def _r1_time_context_paper(rows: list[list[float]], p: BehaviourParams) -> None:
             continue
         q = _div(x[COL_T2E] - x[COL_T1S], y[COL_T2E] - y[COL_T1S])
         if q > ratio:
-            _merge(rows, index, None)
+            _merge(rows, index, None, p.merge_keeps_mc_labels)
             index += 2
         elif q < 1 / ratio:
             rows[index], rows[index + 1] = y, x
-            _merge(rows, index, None)
+            _merge(rows, index, None, p.merge_keeps_mc_labels)
             index += 2
         else:
             index += 1
 
 
-def _pairwise(rows: list[list[float]], test, label_of, first=None, second=None) -> None:
+def _pairwise(rows: list[list[float]], test, label_of, first=None, second=None,
+              keep_mc_labels: bool = False) -> None:
     """A for-loop pass over adjacent pairs (r fixed at the start): merge where ``test``.
 
     ``first``/``second``: label sets that must both occur for any pair to match (a shortcut
@@ -310,12 +320,13 @@ def _pairwise(rows: list[list[float]], test, label_of, first=None, second=None) 
     for index in range(len(rows) - 1):
         x, y = rows[index], rows[index + 1]
         if test(x[COL_LABEL], y[COL_LABEL], x, y):
-            _merge(rows, index, label_of(x))
+            _merge(rows, index, label_of(x), keep_mc_labels)
 
 
 def refine(llbs: np.ndarray, params: BehaviourParams) -> np.ndarray:
     """One call of ``Refinement`` (§5.2): passes R1-R6 on an LLB matrix; returns a new matrix."""
     p = params
+    keep = p.merge_keeps_mc_labels
     rows = np.asarray(llbs, dtype=float).reshape(-1, N_COLS).tolist()
 
     # R1: time-duration context.
@@ -329,14 +340,15 @@ def refine(llbs: np.ndarray, params: BehaviourParams) -> np.ndarray:
     def r2(a, b, x, y):
         return (((a == PS and b == PL) or (a == PL and b == PS))
                 and _similar(x[COL_AVG_AMP], y[COL_AVG_AMP], p.amp_window_ps_pl)
-                and _similar(x[COL_AVG_AMP], y[COL_AVG_AMP], p.mag_window_ps_pl))
-    _pairwise(rows, r2, lambda x: AL, (PS,), (PL,))
+                and _similar(x[mag_col], y[mag_col], p.mag_window_ps_pl))
+    mag_col = COL_AVG_MAG if p.r2_magnitude_test else COL_AVG_AMP
+    _pairwise(rows, r2, lambda x: AL, (PS,), (PL,), keep)
     rows = _delete_empty_rows(rows)
 
     # R3: SH/AL pairs whose second amplitude is smaller -> AL.
     def r3(a, b, x, y):
         return a in (SH, AL) and b in (SH, AL) and y[COL_AVG_AMP] < x[COL_AVG_AMP]
-    _pairwise(rows, r3, lambda x: AL, (SH, AL), (SH, AL))
+    _pairwise(rows, r3, lambda x: AL, (SH, AL), (SH, AL), keep)
     rows = _delete_empty_rows(rows)
 
     # R4: repeated labels, until a sweep merges nothing.
@@ -345,7 +357,7 @@ def refine(llbs: np.ndarray, params: BehaviourParams) -> np.ndarray:
         for index in range(len(rows) - 1):
             a, b = rows[index][COL_LABEL], rows[index + 1][COL_LABEL]
             if a != 0 and a == b:
-                _merge(rows, index, None)
+                _merge(rows, index, None, keep)
                 merged = True
         rows = _delete_empty_rows(rows)
         if not merged:
@@ -357,7 +369,7 @@ def refine(llbs: np.ndarray, params: BehaviourParams) -> np.ndarray:
             p.r5_both_orders and a in (PS, PL) and b in (AL, SH))
         return (order and _similar(x[COL_AVG_AMP], y[COL_AVG_AMP], p.amp_window_align_ps_pl)
                 and _similar(x[COL_AVG_MAG], y[COL_AVG_MAG], p.mag_window_align_ps_pl))
-    _pairwise(rows, r5, lambda x: AL, (AL, SH), (PS, PL))
+    _pairwise(rows, r5, lambda x: AL, (AL, SH), (PS, PL), keep)
     rows = _delete_empty_rows(rows)
 
     # R6: FX next to PS/PL/AL/SH with similar amplitude and magnitude -> FX (code only).
@@ -368,7 +380,7 @@ def refine(llbs: np.ndarray, params: BehaviourParams) -> np.ndarray:
             return (((a in moving and b == FX) or (a == FX and b in moving))
                     and _similar(x[COL_AVG_AMP], y[COL_AVG_AMP], p.amp_window_fix)
                     and _similar(x[COL_AVG_MAG], y[COL_AVG_MAG], p.mag_window_fix))
-        _pairwise(rows, r6, lambda x: FX, (FX,), moving)
+        _pairwise(rows, r6, lambda x: FX, (FX,), moving, keep)
     rows = _delete_empty_rows(rows)
     return _to_array(rows)
 

@@ -158,6 +158,12 @@ class BehaviourParams:
     """R5 also merges PS/PL followed by AL/SH (the paper; the code's reverse test is dead)."""
     r6_enabled: bool = True
     """R6 (FX next to PS/PL/AL/SH -> FX) exists only in the code."""
+    r2_magnitude_test: bool = False
+    """R2's second test on AVG_MAG_VAL; the code tests AVG_AMP_VAL twice (E-28)."""
+    merge_keeps_mc_labels: bool = False
+    """A refinement merge keeps the MC labels (mc1 of the first, mc2 of the second row) and
+    takes rmsVal2 from the second row; the code writes the LLB code into mc1/mc2 (E-27) and
+    keeps the first row's rmsVal2 (E-30)."""
 
 
 @dataclass(frozen=True)
@@ -233,6 +239,7 @@ def _paper_2012() -> Profile:
         behaviours=BehaviourParams(
             increase_llb="PL", decrease_llb="PS", adjust_self_pairing=False,
             refinement_cycles=3, r1_mode="paper", r5_both_orders=True, r6_enabled=False,
+            r2_magnitude_test=True, merge_keeps_mc_labels=True,
         ),
         hlb=HLBParams(key_llbs=PAPER_TABLE_II, stale_state_assignment=False),
         segments_writer_drops_first=False,

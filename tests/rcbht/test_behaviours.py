@@ -263,3 +263,19 @@ def test_single_row_and_empty_input():
     assert kinds(one) == [("FX", "pair")]
     assert B.refine(one, P16).shape == (1, 17)
     assert B.compose(np.zeros((0, 11)), P16).shape == (0, 17)
+
+
+def test_paper_profile_r2_tests_the_magnitude():
+    # avg -10 vs 1: |10 - 1| > |max(-10, 1)| = 1; the code tests the amplitude twice (E-28)
+    specs = (("PS", 1, -10, 0.1), ("PL", 1, 1, 0.1))
+    assert refine_labels(*specs) == ["AL"]
+    assert refine_labels(*specs, params=P12) == ["PS", "PL"]
+
+
+def test_paper_profile_merge_keeps_mc_labels():
+    rows = llb_rows(("FX", 1, 1, 0.1, 10), ("FX", 2, 1, 0.1, 4))
+    rows[1, 5] = 7.5  # rmsVal2 of the second row
+    code, paper = B.refine(rows, P16), B.refine(rows, P12)
+    assert (code[0, 10], code[0, 11]) == (B.FX, B.FX)  # LLB code as MC label (E-27)
+    assert (paper[0, 10], paper[0, 11]) == (4, 4)  # mc1 of the first, mc2 of the second
+    assert code[0, 5] == rows[0, 5] and paper[0, 5] == 7.5  # rmsVal2 (E-30)
