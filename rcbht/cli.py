@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -92,15 +93,15 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         except (TrialFormatError, FileNotFoundError, AnalysisError) as exc:
             raise CommandError(str(exc)) from None
     out_root = Path(args.out)
-    summaries = []
-    for tax in results:
-        out = out_root / tax.trial.name
-        write_taxonomy(tax, out, plot=args.plot)
-        summaries.append(_summary(tax, out))
-        if not args.json:
+    outs = []
+    for tax in tqdm(results, desc="writing", unit="trial", disable=not progress):
+        outs.append(write_taxonomy(tax, out_root / tax.trial.name, plot=args.plot))
+    summaries = [_summary(tax, out) for tax, out in zip(results, outs, strict=True)]
+    if not args.json:
+        for tax, out in zip(results, outs, strict=True):
             print(_format_trial_report(tax))
             print(f"  written: {out}")
-    if args.json:
+    else:
         json.dump(summaries if len(summaries) > 1 else summaries[0], sys.stdout, indent=1)
         sys.stdout.write("\n")
     return 0
@@ -182,6 +183,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CommandError as exc:
         print(f"rcbht {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # e.g. `rcbht analyze ... | head`: the work is done, stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
