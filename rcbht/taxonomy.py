@@ -174,7 +174,8 @@ def _resolve(profile: str | Profile) -> Profile:
 
 def analyze(trial: Trial, profile: str | Profile = "rcbht-2016") -> Taxonomy:
     """All layers of one trial (one arm).  Raises :class:`AnalysisError` where the original
-    would hang or crash inside the layers (E-9 gradient exactly nimp, E-26 R1 hang); an HLB
+    would hang or crash inside the layers (E-9 gradient exactly nimp, a zero-duration
+    primitive in the MC pairing, E-26 R1 hang); an HLB
     state-assignment failure (E-33) is not raised but reported in ``hlb_error``."""
     prof = _resolve(profile)
     sd = trial_state_vector(trial)
@@ -185,7 +186,10 @@ def analyze(trial: Trial, profile: str | Profile = "rcbht-2016") -> Taxonomy:
     axes: dict[str, AxisTaxonomy] = {}
     for j, pr in enumerate(prims):
         axis = AXES[j]
-        mc_stages = mcl.composition_stages(pr.clean, sd, prof)
+        try:
+            mc_stages = mcl.composition_stages(pr.clean, sd, prof)
+        except mcl.CompositionError as exc:
+            raise AnalysisError(f"{trial.path}: {axis}: compositions: {exc}") from None
         try:
             llb_stages = beh.low_level_behaviours(mc_stages[-1], prof.behaviours)
         except beh.RefinementHangError as exc:
