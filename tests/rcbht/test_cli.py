@@ -199,3 +199,17 @@ def test_left_arm_files_get_the_L_suffix(tmp_path):
     # the left arm uses the right arm's state file (E-34), so the HLB is the same
     assert (left / "hlBehaviors" / "hlBehaviors_L.txt").read_text() == (
         right / "hlBehaviors" / "hlBehaviors.txt").read_text()
+
+
+def test_analysis_hazard_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
+    import rcbht.taxonomy
+
+    def hazard(trial, profile):
+        raise rcbht.taxonomy.AnalysisError(f"{trial.path}: Fx: refinement R1 would hang")
+
+    monkeypatch.setattr(rcbht.taxonomy, "analyze", hazard)
+    trial = copy_inputs(SIME, tmp_path / SIME.name)
+    assert main(["analyze", str(trial), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and SIME.name in err and "R1" in err
+    assert not (tmp_path / "o").exists()
