@@ -20,6 +20,7 @@ re-run any layer on a growing prefix.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -350,14 +351,32 @@ def _scan_axis(t, y, axis, table: _Windows, params: PrimitiveParams, vdm: np.nda
             ss_resid = np.maximum(syy - b1 * sty, 0.0)
             dec = _decide(np.maximum(syy, 0.0), ss_resid, params)
             b0 = (sy / cnt + float(y[s0])) - b1 * (st / cnt + float(t[s0]))
-            chunk = (int(ks[0]), dec.tolist(), b1.tolist(), b0.tolist())
+            chunk = (int(ks[0]), dec.tolist(), b1.tolist(), b0.tolist(),
+                     ks[dec != 0].tolist())
             ext[a] = chunk
         i = k - chunk[0]
         return chunk[1][i], chunk[2][i], chunk[3][i]
 
+    def next_stop(a: int, k: int) -> int:
+        """Smallest k' >= k (k > kmax) whose window is not a plain "grow" (or the k of the
+        final window): the windows in between all grow, so the loop can skip them."""
+        k_final = nb - a + 1
+        while k < k_final:
+            extended(a, k)
+            chunk = ext[a]
+            stops = chunk[4]
+            pos = bisect.bisect_left(stops, k)
+            if pos < len(stops):
+                return min(stops[pos], k_final)
+            k = chunk[0] + len(chunk[1])
+        return k_final
+
+    nb = last // w  # windows ending at block nb + 1 or later are final
     segs = []
     a, k = 0, 1  # current window: samples [w*a, w*(a+k)]
     while True:
+        if k > kmax and a + k <= nb:
+            k = next_stop(a, k)
         end = w * (a + k)
         if end > last:  # final window: never cut; the last segment uses the raw data
             segs.append((w * a, last, last, math.nan, math.nan))
