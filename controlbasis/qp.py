@@ -25,7 +25,7 @@ import scipy.sparse as sp
 from controlbasis.composition import Compound
 from controlbasis.controller import ControlCommand, Controller, State
 from controlbasis.effector import Effector
-from controlbasis.linalg import all_finite
+from controlbasis.linalg import all_finite, svd_thin
 from controlbasis.validation import as_vector
 
 __all__ = ["QPResolver", "StepResult", "StepStatus"]
@@ -84,6 +84,10 @@ class QPResolver:
     regularization: weight of ||dq - dq_cmd||^2 (keeps the QP strictly convex).
     skip_feasible: return dq_cmd without solving when it already satisfies every bound
         (it is then the exact optimum); the benchmark turns this off.
+    eps: solver tolerance (osqp eps_abs/eps_rel).
+    fallback: when the solver fails (e.g. osqp's iteration limit on an ill-conditioned
+        priority weighting), solve the box-constrained QP exactly by an active-set method in
+        numpy instead; the result says so in `reason`.
     """
 
     def __init__(
@@ -96,6 +100,7 @@ class QPResolver:
         regularization: float = 1e-6,
         skip_feasible: bool = True,
         eps: float = 1e-6,
+        fallback: bool = True,
     ):
         if not dt > 0:
             raise ValueError(f"dt: must be > 0 s, got {dt}")
@@ -112,6 +117,7 @@ class QPResolver:
         self.regularization = float(regularization)
         self.skip_feasible = skip_feasible
         self.eps = float(eps)
+        self.fallback = fallback
         n = effector.size
         self._n = n
         # CSC order of a dense upper triangle: column by column, rows 0..j
@@ -197,10 +203,16 @@ class QPResolver:
         try:
             x, status = self._solve_qp(P, c, lo, hi)
         except Exception as exc:  # noqa: BLE001 - never let a solver exception reach the loop
-            return self._fail(q, command, StepStatus.SOLVER_FAILED, f"{self.solver} raised {exc!r}")
+            x, status = None, f"raised {exc!r}"
         if x is None:
-            kind = StepStatus.INFEASIBLE if "infeasible" in status else StepStatus.SOLVER_FAILED
-            return self._fail(q, command, kind, f"{self.solver}: {status}")
+            # the bounds are a non-empty box (see `bounds`), so the QP is feasible and strictly
+            # convex: an exact active-set pass in numpy recovers what the solver missed
+            x = _box_active_set(P, c, lo, hi) if self.fallback else None
+            if x is None:
+                kind = StepStatus.INFEASIBLE if "infeasible" in status else StepStatus.SOLVER_FAILED
+                return self._fail(q, command, kind, f"{self.solver}: {status}")
+            note = f"{note}; " if note else ""
+            note += f"{self.solver}: {status}; solved by the box active-set fallback"
         strict = _lexicographic_on_active_set(command.levels, dq_cmd, lo, hi, x)
         if strict is not None:
             x = strict
@@ -309,48 +321,100 @@ def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-5):
     """Strict-priority solution on the active set guessed from the weighted QP's solution.
 
     Joints at a bound in `x` stay there; the free joints solve the levels in order, each in
-    the nullspace of the ones before (exact task priority), the last level being dq_cmd.
-    Returns None when the result leaves the bounds (then the weighted solution is used).
+    the nullspace of the ones before (exact task priority), the last level being dq_cmd. A
+    free joint that then leaves its box is fixed at the bound it crosses and the levels are
+    solved again. Returns None if no feasible point is found that way.
     """
     if (dq_cmd >= lo).all() and (dq_cmd <= hi).all():
         # the unconstrained optimum (every level exact) is feasible, hence optimal
         return dq_cmd
     at_lo = x <= lo + tol
     at_hi = (x >= hi - tol) & ~at_lo
-    fixed = at_lo | at_hi
-    if not fixed.any():
+    if not (at_lo | at_hi).any():
         return None  # the solver saw no active bound although dq_cmd violates one
+    for _ in range(dq_cmd.size):
+        z = _solve_levels_on_free(levels, dq_cmd, lo, hi, at_lo, at_hi)
+        below, above = z < lo - 1e-9, z > hi + 1e-9
+        if not (below.any() or above.any()):
+            return z
+        excess = np.where(below, lo - z, 0.0) + np.where(above, z - hi, 0.0)
+        i = int(np.argmax(excess))
+        at_lo[i], at_hi[i] = bool(below[i]), bool(above[i])
+    return None
+
+
+def _solve_levels_on_free(levels, dq_cmd, lo, hi, at_lo, at_hi):
+    """Levels solved in priority order on the joints not fixed at a bound."""
+    fixed = at_lo | at_hi
     z = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
     free = ~fixed
     nf = int(free.sum())
-    if nf:
-        xf = np.zeros(nf)
-        N = None  # projector onto what earlier levels left free (None: identity)
-        z_fixed = z[fixed]
-        for A, b in (*levels, (None, dq_cmd)):
-            if A is None:
-                r = (b - z)[free] - xf
-                M = np.eye(nf) if N is None else N
-                scale = np.sqrt(nf)
-            else:
-                if A.shape[0] == 0:
-                    continue
-                Af = A[:, free]
-                r = b - A[:, fixed] @ z_fixed - Af @ xf
-                M = Af if N is None else Af @ N
-                scale = np.sqrt((Af * Af).sum())
-            u, s, vt = np.linalg.svd(M, full_matrices=False)
-            # rank relative to the level itself, not to what the projection left of it
-            keep = s > 1e-9 * max(float(scale), 1e-300)
-            if not keep.any():
+    if nf == 0:
+        return z
+    xf = np.zeros(nf)
+    N = None  # projector onto what earlier levels left free (None: identity)
+    z_fixed = z[fixed]
+    for A, b in (*levels, (None, dq_cmd)):
+        if A is None:
+            r = (b - z)[free] - xf
+            M = np.eye(nf) if N is None else N
+            scale = np.sqrt(nf)
+        else:
+            if A.shape[0] == 0:
                 continue
-            u, s, vt = u[:, keep], s[keep], vt[keep]
-            step = vt.T @ ((u.T @ r) / s)
-            xf = xf + (step if N is None else N @ step)
-            N = (np.eye(nf) if N is None else N) - vt.T @ vt
-            if keep.sum() >= nf or np.abs(N).max() < 1e-12:
-                break  # nothing left free for lower levels
-        z[free] = xf
-    if (z < lo - 1e-9).any() or (z > hi + 1e-9).any():
-        return None
+            Af = A[:, free]
+            r = b - A[:, fixed] @ z_fixed - Af @ xf
+            M = Af if N is None else Af @ N
+            scale = np.sqrt((Af * Af).sum())
+        u, s, vt = svd_thin(M)
+        # rank relative to the level itself, not to what the projection left of it
+        keep = s > 1e-9 * max(float(scale), 1e-300)
+        if not keep.any():
+            continue
+        u, s, vt = u[:, keep], s[keep], vt[keep]
+        step = vt.T @ ((u.T @ r) / s)
+        xf = xf + (step if N is None else N @ step)
+        N = (np.eye(nf) if N is None else N) - vt.T @ vt
+        if keep.sum() >= nf or np.abs(N).max() < 1e-12:
+            break  # nothing left free for lower levels
+    z[free] = xf
     return z
+
+
+def _box_active_set(P, c, lo, hi, tol=1e-10):
+    """min 1/2 x^T P x + c^T x s.t. lo <= x <= hi for positive definite P (small n), exactly.
+
+    Primal active-set method: solve on the free variables, fix the most violated bound, or
+    release the bound whose multiplier has the wrong sign; None if it does not settle.
+    """
+    n = c.size
+    try:
+        x = np.linalg.solve(P, -c)
+    except np.linalg.LinAlgError:
+        return None
+    at_lo, at_hi = x < lo, x > hi
+    for _ in range(4 * n + 10):
+        fixed = at_lo | at_hi
+        free = ~fixed
+        z = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
+        if free.any():
+            rhs = -(c[free] + P[np.ix_(free, fixed)] @ z[fixed])
+            try:
+                z[free] = np.linalg.solve(P[np.ix_(free, free)], rhs)
+            except np.linalg.LinAlgError:
+                return None
+        below = free & (z < lo - tol)
+        above = free & (z > hi + tol)
+        if below.any() or above.any():
+            # fix the variable that leaves the box furthest
+            excess = np.where(below, lo - z, 0.0) + np.where(above, z - hi, 0.0)
+            i = int(np.argmax(excess))
+            at_lo[i], at_hi[i] = bool(below[i]), bool(above[i])
+            continue
+        g = P @ z + c  # KKT: g >= 0 on lower bounds, g <= 0 on upper bounds
+        wrong = np.where(at_lo, -g, 0.0) + np.where(at_hi, g, 0.0)
+        i = int(np.argmax(wrong))
+        if wrong[i] <= 1e-9 * (1.0 + np.abs(g).max()):
+            return np.minimum(np.maximum(z, lo), hi)
+        at_lo[i] = at_hi[i] = False
+    return None

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import pytest
+import qpsolvers
 
 from controlbasis import Effector, RobotModel
 
@@ -56,3 +57,11 @@ def pose_error(model: RobotModel, q: np.ndarray, frame: str, target: pin.SE3) ->
         float(np.linalg.norm(T.translation - target.translation)),
         float(np.linalg.norm(pin.log3(target.rotation.T @ T.rotation))),
     )
+
+
+#: QP solvers every resolver test runs with (daqp comes with the [test] extra)
+SOLVERS = [
+    "osqp",
+    pytest.param("daqp", marks=pytest.mark.skipif(
+        "daqp" not in qpsolvers.available_solvers, reason="daqp not installed")),
+]

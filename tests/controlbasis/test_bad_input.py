@@ -109,7 +109,7 @@ def test_unknown_solver_lists_installed():
 
 def test_solver_trouble_is_a_typed_result(arm, monkeypatch):
     eff = arm.effector
-    qp = QPResolver(eff, skip_feasible=False)
+    qp = QPResolver(eff, skip_feasible=False, fallback=False)
     n = eff.size
     bad = ControlCommand(np.full(n, np.nan), "0", {}, np.zeros((0, n)), np.zeros((0, n)))
     result = qp.solve(bad, arm.home)

@@ -20,6 +20,8 @@ from controlbasis import (
     subject_to,
 )
 
+from .conftest import SOLVERS
+
 
 def _offset_target(arm, dp=(0.05, -0.03, -0.04)):
     arm.model.update(arm.home)
@@ -28,7 +30,7 @@ def _offset_target(arm, dp=(0.05, -0.03, -0.04)):
     return target
 
 
-@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+@pytest.mark.parametrize("solver", SOLVERS)
 def test_task_mode_subordinate_leaves_pose_untouched(arm, solver):
     eff = arm.effector
     pose = pose_controller(eff, arm.tip, _offset_target(arm), gain=5.0)
@@ -56,7 +58,7 @@ def test_task_mode_subordinate_leaves_pose_untouched(arm, solver):
     assert worst_qp <= 1e-9
 
 
-@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+@pytest.mark.parametrize("solver", SOLVERS)
 def test_dominant_keeps_priority_when_a_limit_binds(panda, solver):
     arm, eff = panda, panda.effector
     q = arm.home.copy()

@@ -14,8 +14,10 @@ from controlbasis import (
     subject_to,
 )
 
+from .conftest import SOLVERS
 
-@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+
+@pytest.mark.parametrize("solver", SOLVERS)
 def test_no_limit_violation_over_1000_random_targets(arm, solver):
     rng = np.random.default_rng(7)
     model, eff = arm.model, arm.effector

@@ -7,10 +7,10 @@ import pytest
 
 from controlbasis import QPResolver, pose_controller
 
-from .conftest import pose_error
+from .conftest import SOLVERS, pose_error
 
 
-@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+@pytest.mark.parametrize("solver", SOLVERS)
 def test_pose_reaches_target_from_20_random_starts(arm, solver):
     rng = np.random.default_rng(42)
     model, eff = arm.model, arm.effector
