@@ -91,7 +91,7 @@ class CoverTrayParams:
     rebate_near_mm: float = 1.2
     rebate_far_mm: float = 0.7
     rebate_depth_mm: float = 1.4
-    ledge_below_rim_mm: float = 3.75
+    ledge_below_rim_mm: float = 3.4        # 3.65-3.85 measured; raised for the 42 deg face
     pocket_height_mm: float = 1.7
     pocket_depth_mm: float = 0.9
     pocket_width_mm: float = 6.5
@@ -135,6 +135,12 @@ class CoverTrayParams:
             raise SnapParameterError(
                 f"beam_length_mm: the seated crest (Z {crest_z:.3g} mm) must lie below the "
                 f"catch ledge (Z {-self.ledge_below_rim_mm:.3g} mm)")
+        ret_z = crest_z + h.retention_rise_m / MM
+        if ret_z > -self.ledge_below_rim_mm - 0.1:
+            raise SnapParameterError(
+                f"ledge_below_rim_mm: the retention face meets the catch land at Z {ret_z:.3g} "
+                f"mm, so the ledge must lie at least 0.1 mm above it (ledge_below_rim_mm <= "
+                f"{-ret_z - 0.1:.3g}), or the seated hooks stay loaded against it")
         tip_z = self.hinge_z_mm + h.tip_z_m / MM
         if tip_z <= -(self.ledge_below_rim_mm + self.pocket_height_mm):
             raise SnapParameterError(
@@ -257,12 +263,13 @@ class CoverTrayParams:
         return boxes
 
     def seat_gap_tolerance_m(self) -> float:
-        """Seated when the gap is below half the free travel left after the snap (ledge to
-        crest, 0.55 mm nominal): a hook that has passed its ledge has the part within that
-        travel, and half of it is 25x the contact slop (10 um) and 3x the axial play of the
-        real part's lower bound (0.1 mm, parts.md 4.3)."""
+        """Seated when the gap is below half the free travel left after the snap (from the
+        point where the sprung-back retention face clears the ledge to the seat: 0.12 mm
+        nominal, 0.1-0.35 mm on the real part, parts.md 4.3): a hook that has passed its
+        ledge has the part within that travel, and half of it is 6x the contact slop
+        (10 um) that a seated contact sits at."""
         crest_z = self.hinge_z_mm - self.hook.beam_length_mm
-        free = (-self.ledge_below_rim_mm) - crest_z
+        free = (-self.ledge_below_rim_mm) - (crest_z + self.hook.retention_rise_m / MM)
         return 0.5 * free * MM
 
     def tilt_tolerance_rad(self) -> float:

@@ -222,6 +222,14 @@ class HookProfile:
         return zc - land - self.lead_height_m
 
     @property
+    def retention_rise_m(self) -> float:
+        """Height of the retention face above the crest where it meets the catch land (the
+        crest sprung back by the required deflection): the catch ledge must lie above this or
+        the hook cannot spring back fully and pulls the part down (snapscene.py's ret_z)."""
+        d = self.required_deflection_mm * MM
+        return d / math.tan(math.radians(self.retention_deg))
+
+    @property
     def com_local(self) -> np.ndarray:
         """Hook CoM in the hook frame: the head (m)."""
         t2, xc, zc, land, _ = self._profile()

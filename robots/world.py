@@ -71,7 +71,7 @@ class WorldConfig:
     wrist_stiffness_N_per_m: float = 20000.0          # along the tool axis (snap-sim.md 3.5)
     wrist_lateral_stiffness_N_per_m: float = 20000.0  # along RARM_LINK5 y, z (if compliant)
     wrist_damping_ratio: float = 0.3
-    contact_stiffness_N_per_m: float | None = None  # hard contacts; 1e7 = soft (see docstring)
+    contact_stiffness_N_per_m: float | None = 1e7   # soft contacts (N/m per point); None = hard
     contact_damping_ratio: float = 0.3
     constraint_max_force_N: float = 2000.0
     ft_filter: str = "none"                        # "none" | "pivot" (pivot.md 4.5 IIR)
