@@ -17,8 +17,23 @@ while a picture is rendered (collisions off, joints from the kinematic state).
 
 Hand chain (robots.parts.HandMount): hand base (= RARM_LINK5) -> wrist compliance along the
 tool axis (RARM_LINK5 +x; spring 20 kN/m, zeta 0.3, snap-sim.md 3.5: it stands for the arm's
-servo compliance and makes the snap drop and the seated level physical) -> flange 0.3 kg ->
-FIXED sensor joint -> r_wrist_ft -> male part (frame M) -> hooks.
+servo compliance and makes the snap drop and the seated level physical; optional lateral
+springs along y, z) -> flange 0.3 kg (its frame = the sensor frame r_wrist_ft) -> FIXED sensor
+joint -> male part (frame M) -> hooks. Springs (wrist and hooks) are explicit joint forces
+computed every physics step.
+
+Physics: 1 kHz, 50 solver iterations, deterministic overlapping pairs, soft contacts of
+1e7 N/m per contact point (hard contacts leave spurious seated moments, snap-sim.md 3.6).
+A stiff contact overlaps for about one step of travel at an impact (0.25 mm at 1 kHz) and is
+resolved by the next steps; `AssemblyState.penetration_m` counts loaded points only.
+Sensor samples at the control rate are the mean over the period's physics steps; the
+physics-rate stream of the last period is `wrench_sensor_physics_rate()`.
+
+Speed (benchmarks/sim_speed.py, one core, CPU time): ~5-10x real time at 1 kHz on the shared
+dev machine (0.45-0.66 of snap-sim's own 4-hook scene run in the same process), ~23x with
+WorldConfig(physics_hz=500, control_hz=100, solver_iterations=20) and 60 g hooks. In contact
+the solver always uses all 50 iterations (a rigid kinematic hand on a friction seat is
+statically indeterminate); that is where the time goes.
 
 Wrench sign convention (pivot.md 4.3): the wrench *exerted on the robot* (the sensor's parent
 side) by the hand and everything touching it: the environment's contact reaction plus the
@@ -27,7 +42,11 @@ tool weight and inertia. Pressing the part down onto the tray gives a positive u
 down (removed by the tare). Moments are taken about the sensor point, the origin of
 r_wrist_ft (= the RARM_JOINT5 origin when the compliance is at rest), never about the TCP.
 `wrench_sensor()` is in the r_wrist_ft axes (= RARM_LINK5 axes); `wrench_world()` is the same
-wrench rotated into W, f_W = R f_S, m_W = R m_S (pivot.md 4.2), same point.
+wrench rotated into W, f_W = R f_S, m_W = R m_S (pivot.md 4.2), same point. The tare (at
+reset, the mean over the last third of `tare_time_s` at the initial posture) removes the
+weight of the part below the sensor (~0.9 N) at that attitude only; when the attitude
+changes the weight reappears as a small bias, as on the original (no gravity compensation,
+pivot.md 4.4).
 """
 
 from __future__ import annotations
