@@ -190,9 +190,21 @@ def _seq_sum(x: np.ndarray) -> float:
     return float(np.add.accumulate(x)[-1])
 
 
-def rsq_octave(t: np.ndarray, y: np.ndarray, params: PrimitiveParams,
-               v: np.ndarray | None = None) -> float:
-    """R² of one window exactly as the original computes it in Octave (floors, NaN → 1)."""
+@dataclass(frozen=True)
+class WindowFit:
+    """One regression window as the original evaluates it (spec §3.2): the line, SSresid and
+    SStotal before the floors, and the R² it decides with (floors applied, NaN/Inf → 1)."""
+
+    slope: float
+    intercept: float
+    ss_resid: float
+    ss_total: float
+    rsq: float
+
+
+def window_fit_octave(t: np.ndarray, y: np.ndarray, params: PrimitiveParams,
+                      v: np.ndarray | None = None) -> WindowFit:
+    """Fit one window with the Octave oracle's numerics (``polyfit``, ``polyval``, ``var``)."""
     slope, icpt = polyfit_octave(t, y, v)
     f = t * slope + icpt
     ss_resid = _seq_sum((y - f) ** 2)
@@ -200,13 +212,18 @@ def rsq_octave(t: np.ndarray, y: np.ndarray, params: PrimitiveParams,
     mean = _seq_sum(y) / n
     var = _seq_sum((y - mean) ** 2) / (n - 1)
     ss_total = (n - 1) * var
-    if ss_resid < params.ss_resid_floor:
-        ss_resid = 0.0
-    if ss_total < params.ss_total_floor:
-        ss_total = 0.0
+    ssr = 0.0 if ss_resid < params.ss_resid_floor else ss_resid
+    sst = 0.0 if ss_total < params.ss_total_floor else ss_total
     with np.errstate(divide="ignore", invalid="ignore"):
-        rsq = 1.0 - np.float64(ss_resid) / np.float64(ss_total)
-    return 1.0 if not math.isfinite(rsq) else float(rsq)
+        rsq = 1.0 - np.float64(ssr) / np.float64(sst)
+    return WindowFit(slope, icpt, ss_resid, ss_total,
+                     1.0 if not math.isfinite(rsq) else float(rsq))
+
+
+def rsq_octave(t: np.ndarray, y: np.ndarray, params: PrimitiveParams,
+               v: np.ndarray | None = None) -> float:
+    """R² of one window exactly as the original computes it in Octave (floors, NaN → 1)."""
+    return window_fit_octave(t, y, params, v).rsq
 
 
 # --------------------------------------------------------------------------------------------

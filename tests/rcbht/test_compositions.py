@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 
 from rcbht.compositions import (
     CompositionError,
+    _c3_relabel,
+    _start_index,
     clean_up,
     compose_axis,
     pair_primitives,
@@ -75,13 +77,26 @@ def test_example_a(t80, signal_a, example_sd):
     assert "Label         : pc\n" in text and "Label 1       : nimp\n" in text
 
 
-def test_example_a_pair_ratios(t80, signal_a):
+def test_example_a_pair_table(t80, signal_a, example_sd):
+    """Spec §10.3: index → partner amplitudes, durations and ratios; C0 and C3 of each cycle."""
     prims = _clean_prims(t80, signal_a)
     amp = prims[:, 1] - prims[:, 2]
     dur = prims[:, 4] - prims[:, 3]
-    assert amp[1] / amp[0] == pytest.approx(2213.4, rel=1e-4)  # cons->spos rejected
-    assert amp[2] / amp[1] == pytest.approx(0.952756, rel=1e-5)  # spos->sneg accepted
+    np.testing.assert_allclose(amp[:3], [0.000355556, 0.786985, 0.749805], rtol=1e-6)
+    _close(dur[:3], [0.1, 0.1, 0.075])
+    assert amp[1] / amp[0] == pytest.approx(2213.4, rel=1e-4)  # cons -> spos rejected: k
+    assert dur[1] / dur[0] == 1.0
+    assert amp[2] / amp[1] == pytest.approx(0.952756, rel=1e-5)  # spos -> sneg accepted: a
     assert dur[2] / dur[1] == pytest.approx(0.75)
+    # amplitudes: rise |1.67647059 - 0.999777778|, span 1.76177489 - 0.889485294,
+    # rise |5.54572727 - (-1.27227273)|, span 8.727 - 0.998
+    mc = pair_primitives(prims, MCP)
+    _close(mc[:, 3], [0.67669281, 0.872289598, 6.818, 7.729])
+    rows = mc.tolist()
+    assert _start_index(rows, example_sd) == 1  # startIndex = 2: row 1 ends at SD(2) = 0.1
+    _, max_amp = _c3_relabel([list(r) for r in rows], 1, MCP)
+    assert max_amp == 0.0  # row 2's ratio 7.816 > 5 skips it, row 3 is a contact (E-20)
+    assert mc[2, 3] / mc[1, 3] == pytest.approx(7.816, abs=1e-3)
 
 
 def test_example_b(t80, signal_b, example_sd):

@@ -27,6 +27,7 @@ from rcbht.primitives import (
     rsq_octave,
     segment_axes,
     segment_axis,
+    window_fit_octave,
 )
 from rcbht.profiles import AXES, GradientThresholds, get_profile, with_calibration
 from rcbht.trial import find_trials, read_trial
@@ -47,14 +48,25 @@ EXAMPLE_A_RAW = np.array([
     [1, 1.002, 0.998, 0.35, 0.395, 0.0242424242, CONS],
 ])
 
-# Spec §10.2 segmentation trace: (window 1-based inclusive, slope, R² used, action).
+# Spec §10.2 segmentation trace: window (1-based, inclusive), slope, SSr and SSt before the
+# floors, R² used (None: the table gives no figure, e.g. "≈0").
 EXAMPLE_A_TRACE = [
-    ((1, 6), 0.0685714, 1.0), ((1, 11), None, 1.0), ((1, 16), 0.00941176, 1.0),
-    ((1, 21), None, 1.0), ((1, 26), 0.00355556, 0.00444), ((21, 31), 0.0181818, 1.0),
-    ((21, 36), 5.44705882, 0.615998), ((31, 41), 20, 1.0), ((31, 46), 9.11764706, 0.528312),
-    ((41, 51), -20.0181818, 1.0), ((41, 56), -14.5552941, 0.919048),
-    ((41, 61), -9.9974026, 0.798485), ((56, 66), 199.989091, 0.796029),
-    ((61, 71), -0.0181818, 0.0), ((66, 76), -199.989091, 0.795966),
+    ((1, 6), 0.0685714, "2.19e-5", "2.40e-5", 1.0),
+    ((1, 11), None, "4.36e-5", "4.36e-5", 1.0),
+    ((1, 16), 0.00941176, "6.32e-5", "6.40e-5", 1.0),
+    ((1, 21), None, "8.38e-5", "8.38e-5", 1.0),
+    ((1, 26), 0.00355556, "1.0354e-4", "1.0400e-4", 0.00444),
+    ((21, 31), 0.0181818, "3.91e-5", "4.00e-5", 1.0),
+    ((21, 36), 5.44705882, "0.15722", "0.40941", 0.615998),
+    ((31, 41), 20, None, "1.1", 1.0),
+    ((31, 46), 9.11764706, "0.63088", "1.3375", 0.528312),
+    ((41, 51), -20.0181818, "2.7e-6", "1.1020", 1.0),
+    ((41, 56), -14.5552941, "0.15862", "1.9594", 0.919048),
+    ((41, 61), -9.9974026, "0.48556", "2.4096", 0.798485),
+    ((56, 66), 199.989091, "28.183", "138.17", 0.796029),
+    ((61, 71), -0.0181818, "112.75", "112.75", 0.0),
+    ((66, 76), -199.989091, "28.194", "138.18", 0.795966),
+    ((71, 80), 0.0242424, "3.88e-5", "4.00e-5", 1.0),
 ]
 
 
@@ -69,14 +81,28 @@ def test_example_a_domain(signal_a):
     assert axis_domain(signal_a, PARAMS) == pytest.approx(8.11804, abs=1e-12)
 
 
+def _printed(text: str) -> tuple[float, float]:
+    """A figure as the spec prints it: (value, half a unit of its last printed digit)."""
+    mantissa, _, exp = text.partition("e")
+    decimals = len(mantissa.partition(".")[2])
+    return float(text), 0.5 * 10.0 ** (-decimals + (int(exp) if exp else 0))
+
+
 def test_example_a_trace(t80, signal_a):
-    for (s, e), slope, rsq in EXAMPLE_A_TRACE:
-        tt, yy = t80[s - 1:e], signal_a[s - 1:e]
-        if slope is not None:
-            assert polyfit_octave(tt, yy)[0] == pytest.approx(slope, rel=1e-6, abs=1e-6)
-        assert rsq_octave(tt, yy, PARAMS) == pytest.approx(rsq, abs=1e-5)
-    # final window 71..80 of the trace: slope 0.0242424
-    assert polyfit_octave(t80[70:], signal_a[70:])[0] == pytest.approx(0.0242424, rel=1e-5)
+    for (s, e), slope, ssr, sst, rsq in EXAMPLE_A_TRACE:
+        fit = window_fit_octave(t80[s - 1:e], signal_a[s - 1:e], PARAMS)
+        if slope is None:
+            assert abs(fit.slope) < 1e-9
+        else:
+            assert fit.slope == pytest.approx(slope, rel=1e-6, abs=1e-7), (s, e)
+        for got, want in ((fit.ss_resid, ssr), (fit.ss_total, sst)):
+            if want is not None:
+                value, tol = _printed(want)
+                assert abs(got - value) <= tol, (s, e, got, want)
+        assert fit.rsq == pytest.approx(rsq, abs=1e-5), (s, e)
+    # the floors: step 1 has SSr and SSt below 1e-4, so 0/0 → NaN → R² = 1
+    fit = window_fit_octave(t80[:6], signal_a[:6], PARAMS)
+    assert fit.ss_resid < 1e-4 and fit.ss_total < 1e-4 and fit.rsq == 1.0
 
 
 @pytest.mark.parametrize("numerics", ["octave", "fast"])
