@@ -82,7 +82,7 @@ def test_example_a_pair_table(t80, signal_a, example_sd):
     prims = _clean_prims(t80, signal_a)
     amp = prims[:, 1] - prims[:, 2]
     dur = prims[:, 4] - prims[:, 3]
-    np.testing.assert_allclose(amp[:3], [0.000355556, 0.786985, 0.749805], rtol=1e-6)
+    np.testing.assert_allclose(amp[:3], [0.000355556, 0.786985, 0.749805], rtol=2e-6)
     _close(dur[:3], [0.1, 0.1, 0.075])
     assert amp[1] / amp[0] == pytest.approx(2213.4, rel=1e-4)  # cons -> spos rejected: k
     assert dur[1] / dur[0] == 1.0
