@@ -17,8 +17,8 @@ Why it is resumable: a finished trial is a folder in OUT; a re-run of the same c
 (after checking that its seed and deviations are those of the plan) and retries crashed trials.
 Why it is deterministic: per-trial seeds and deviations come from ``numpy`` ``SeedSequence(seed)
 .spawn(n)`` and depend on nothing but the plan, and the manifest is sorted by trial id. The only
-values that differ between runs are the wall times (``wall_s`` in ``manifest.csv`` and in each
-trial's ``sweep_trial.json``).
+values that differ between runs are the wall times (``wall_s`` in ``manifest.csv``) and each
+trial's ``sweep_trial.json`` (its wall time and host).
 """
 
 from __future__ import annotations
