@@ -1,0 +1,790 @@
+"""Online pRCBHT: the verifier fed one wrench sample at a time, inside the control loop.
+
+>>> ov = OnlineVerifier(load_bundled(), period_s=0.005)            # doctest: +SKIP
+>>> for t, w, s in stream: v = ov.update(t, w, state=s)            # doctest: +SKIP
+>>> ov.finalize()         # == PRCBHT.predict(trial) on the complete log   # doctest: +SKIP
+
+How the batch layers run incrementally (and why the end result is the batch result):
+
+* **Primitives** (spec §3.2): the regression window loop runs as samples arrive. Each axis keeps
+  the running sums of its current window (relative to the window's first sample, accumulated in
+  sample order exactly as the batch's long-window path); when a window's last sample arrives it
+  is decided (grow or cut) with the batch rule, ambiguous windows with the oracle's numerics.
+  A cut segment's statistics never change again; only the open (last) segment does. So the
+  segments known at time t are those of the batch run on the log truncated at t.
+* **Labels, clean-up, MCs, LLBs** (§3.4-§5): re-derived for one axis on its small table of
+  primitives (closed segments + the open one) after a segment closes, with the batch functions;
+  the work is split into stages, at most one stage per ``update`` and a new derivation at most
+  every ``derive_every`` samples (deterministic: it depends on sample counts only), so no update
+  pays for a whole derivation. Live LLBs therefore lag the data by a fraction of a second.
+* **pRCBHT** (§7): per state and axis the LLB list (``DivideLLB2States``); each new sample of
+  the filter grid costs one filter step per axis. When an axis's LLBs change, that axis's
+  beliefs are recomputed only in the states whose lists changed (the beliefs of sample k depend
+  on the lists only), so every stored belief is always the function of the current LLBs.
+* :meth:`OnlineVerifier.finalize` derives the last open segment with the full log (as the batch
+  does), updates what changed, and judges with the SVL: equal to ``PRCBHT.predict``.
+
+Running verdict: a state is judged as soon as it is complete (the next state has begun, or the
+Mating cap has passed): ``failing`` names the first completed state below its threshold,
+otherwise ``success_so_far``. A later re-derivation can retract it. After ``finalize`` the
+verdict is the batch one (``success`` / ``failure``, unreached states fail).
+
+Bad samples are rejected with :class:`SampleError` before anything changes: non-finite time or
+wrench, a time that does not increase, a wrench of the wrong shape. A gap of more than
+``max_gap_periods`` periods raises :class:`SampleGapError` (``on_gap="error"``, the default), or
+with ``on_gap="flag"`` is accepted and recorded in :attr:`OnlineVerifier.gaps`; the filter grid
+samples inside the gap are then invalid (they count in no statistic).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rcbht import behaviours as beh
+from rcbht import compositions as mcl
+from rcbht import llb_filter
+from rcbht import primitives as prim
+from rcbht.hlb_belief import KEY_TABLES, Curve, hlb_curves, key_product
+from rcbht.prcbht import PRCBHT, BeliefTrace, _verdict_json, sticky_durations
+from rcbht.profiles import AXES, get_profile
+from rcbht.state_llbs import (
+    PROB_LLBS,
+    STATES,
+    STEP_TOLERANCE_S,
+    StateObservations,
+    cumulative_durations,
+    current_llb,
+    state_lists,
+    state_windows,
+)
+from rcbht.svl import verdict as svl_verdict
+from rcbht.svl import window_statistic
+from rcbht.trial import state_vector
+
+AUTOMATON_STATES = ("Approach", *STATES)
+"""Automaton states in order; the filter runs on the last three."""
+_STATE_ALIASES = {"approach": "Approach", "rotation": "Rotation", "snap": "Snap",
+                  "insertion": "Snap", "mating": "Mating"}
+_FX, _AL, _CT = PROB_LLBS.index("FX"), PROB_LLBS.index("AL"), PROB_LLBS.index("CT")
+
+
+class SampleError(ValueError):
+    """A sample the online verifier refuses (nothing was changed)."""
+
+
+class SampleGapError(SampleError):
+    """Consecutive samples further apart than ``max_gap_periods`` periods."""
+
+
+@dataclass(frozen=True)
+class OnlineVerdict:
+    """The running verdict after a sample.
+
+    ``status``: ``success_so_far`` | ``failing`` while streaming; ``success`` | ``failure``
+    after :meth:`OnlineVerifier.finalize`. ``state``: the failing state when failing, else
+    the automaton state at ``t_s``. ``level``: SVL level of the completed states (1/3 per
+    consecutive passing state from Rotation).
+    """
+
+    t_s: float
+    status: str
+    state: str
+    level: float
+
+    @property
+    def failing(self) -> bool:
+        return self.status in ("failing", "failure")
+
+
+# ---------------------------------------------------------------------------------------------
+# Incremental segmentation of the six axes
+
+
+class _Segmenter:
+    """The window loop of spec §3.2 for all axes, one sample at a time."""
+
+    def __init__(self, profile, naxes: int = 6) -> None:
+        self.params = profile.primitives
+        self.w = self.params.window_length
+        self.naxes = naxes
+        self.a = np.zeros(naxes, dtype=np.int64)  # current window = [w*a, w*(a+k)]
+        self.k = np.ones(naxes, dtype=np.int64)
+        self.t0 = np.zeros(naxes)
+        self.y0 = np.zeros(naxes)
+        self.cnt = np.zeros(naxes)
+        self.st = np.zeros(naxes)
+        self.sy = np.zeros(naxes)
+        self.stt = np.zeros(naxes)
+        self.sty = np.zeros(naxes)
+        self.syy = np.zeros(naxes)
+        self.closed: list[list[list[float]]] = [[] for _ in range(naxes)]
+        self.next_end = self.w  # smallest window end over the axes
+
+    def _restart(self, j: int, t: np.ndarray, y: np.ndarray, last: int) -> None:
+        """Sums of axis j's new window from its first sample to ``last`` (sample order)."""
+        s0 = self.w * int(self.a[j])
+        t0, y0 = float(t[s0]), float(y[s0, j])
+        self.t0[j], self.y0[j] = t0, y0
+        st = sy = stt = sty = syy = 0.0
+        for i in range(s0, last + 1):
+            tt = float(t[i]) - t0
+            yy = float(y[i, j]) - y0
+            st += tt
+            sy += yy
+            stt += tt * tt
+            sty += tt * yy
+            syy += yy * yy
+        self.cnt[j] = last - s0 + 1
+        self.st[j], self.sy[j], self.stt[j], self.sty[j], self.syy[j] = st, sy, stt, sty, syy
+
+    def push(self, i: int, t: np.ndarray, y: np.ndarray) -> list[int]:
+        """Sample i (already stored in t, y) enters every window; returns the axes whose
+        segment list grew (a segment closed)."""
+        if i == 0:
+            self.t0[:] = t[0]
+            self.y0[:] = y[0]
+        tt = t[i] - self.t0
+        yy = y[i] - self.y0
+        self.cnt += 1.0
+        self.st += tt
+        self.sy += yy
+        self.stt += tt * tt
+        self.sty += tt * yy
+        self.syy += yy * yy
+        if i < self.next_end:
+            return []
+        closed = []
+        ends = self.w * (self.a + self.k)
+        for j in np.flatnonzero(ends == i).tolist():
+            if self._decide(j, i, t, y):
+                closed.append(j)
+        self.next_end = int((self.w * (self.a + self.k)).min())
+        return closed
+
+    def _decide(self, j: int, i: int, t: np.ndarray, y: np.ndarray) -> bool:
+        p = self.params
+        cnt = self.cnt[j]
+        st, sy = self.st[j], self.sy[j]
+        stt = self.stt[j] - st * st / cnt
+        sty = self.sty[j] - st * sy / cnt
+        syy = self.syy[j] - sy * sy / cnt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            b1 = sty / stt
+            ss_resid = np.maximum(syy - b1 * sty, 0.0)
+            d = int(prim._decide(np.maximum(np.float64(syy), 0.0), ss_resid, p))
+        s0 = self.w * int(self.a[j])
+        if d == 2:
+            rsq = prim.rsq_octave(t[s0:i + 1], y[s0:i + 1, j], p)
+            d = 0 if rsq > p.fit_threshold else 1
+        if d == 0:
+            self.k[j] += 1
+            return False
+        # cut: the segment takes the failing window's fit and slope (spec §3.2 note 1)
+        slope, icpt = prim.polyfit_octave(t[s0:i + 1], np.ascontiguousarray(y[s0:i + 1, j]))
+        special = int(self.a[j]) == 0 and int(self.k[j]) == 1
+        fin = i if special else i - self.w
+        self.closed[j].append(_segment_row(t, y[:, j], s0, fin, slope, icpt, None, p))
+        if special:
+            self.a[j], self.k[j] = 1, 1
+        else:
+            self.a[j], self.k[j] = int(self.a[j] + self.k[j] - 1), 2
+        self._restart(j, t, y, i)
+        return True
+
+    def raw_table(self, j: int, t: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
+        """Unlabelled raw segments of axis j (m × 6) as the batch gives for the first n
+        samples: the closed segments plus the open one (raw values, final-window fit)."""
+        s0 = self.w * int(self.a[j])
+        last = n - 1
+        ys = np.ascontiguousarray(y[s0:n, j])
+        slope, icpt = prim.polyfit_octave(np.ascontiguousarray(t[s0:n]), ys)
+        row = _segment_row(t, y[:n, j], s0, last, slope, icpt, ys, self.params)
+        return np.array([*self.closed[j], row], dtype=np.float64)
+
+
+def _segment_row(t: np.ndarray, y: np.ndarray, s0: int, fin: int, slope: float, icpt: float,
+                 raw: np.ndarray | None, params) -> list[float]:
+    """One ``statData`` row (columns 1-6, spec §3.3) with the batch's arithmetic."""
+    t0, t1 = np.float64(t[s0]), np.float64(t[fin])
+    sl, ic = np.float64(slope), np.float64(icpt)
+    if raw is None:
+        f0, f1 = t0 * sl + ic, t1 * sl + ic
+        mx, mn = max(f0, f1), min(f0, f1)
+    else:
+        mx, mn = raw.max(), raw.min()
+    same = (mx >= 0 and mn >= 0) or (mx <= 0 and mn <= 0)
+    avg = (mx + mn) / 2 if same else mx - (abs(mx) + abs(mn)) / 2
+    finish = t1 + t1 / params.zero_length_finish_divisor if t0 == t1 else t1
+    return [float(avg), float(mx), float(mn), float(t0), float(finish), float(sl)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Per-state filter storage
+
+
+class _StateTrace:
+    """Grid, beliefs and key product of one automaton state, grown sample by sample."""
+
+    def __init__(self, name: str, capacity: int = 512) -> None:
+        self.name = name
+        self.n = 0
+        self.i0: int | None = None  # grid index of the first sample
+        self.t = np.zeros(capacity)
+        self.gap = np.zeros(capacity, dtype=bool)
+        self.bel = np.zeros((capacity, 6, 6))
+        self.valid = np.zeros((capacity, 6), dtype=bool)
+        self.p = np.zeros(capacity)
+        self.p_valid = np.zeros(capacity, dtype=bool)
+        self.sticky = np.zeros((6, 6))  # code filter: x per axis and hypothesis
+        self.last_bel: np.ndarray | None = None  # paper filter: belief after the last step
+        self.runmax = np.zeros(6)  # CT running maximum per axis
+        self.lists: list[np.ndarray] = [np.zeros((0, 3))] * 6
+        self.padded = np.zeros((6, 0, 3))
+        self.onehot = np.zeros((6, 0, 6))
+
+    def grow(self) -> None:
+        cap = 2 * len(self.t)
+        for name in ("t", "gap", "bel", "valid", "p", "p_valid"):
+            old = getattr(self, name)
+            new = np.zeros((cap, *old.shape[1:]), dtype=old.dtype)
+            new[:self.n] = old[:self.n]
+            setattr(self, name, new)
+
+    def set_lists(self, lists: Sequence[np.ndarray]) -> None:
+        self.lists = [np.asarray(e, float).reshape(-1, 3) for e in lists]
+        m = max((len(e) for e in self.lists), default=0)
+        pad = np.zeros((6, m, 3))
+        pad[:, :, 0] = -1.0
+        onehot = np.zeros((6, m, 6))
+        for a, e in enumerate(self.lists):
+            pad[a, :len(e)] = e
+            codes = e[:, 0].astype(int)
+            ok = codes >= 0
+            onehot[a, np.flatnonzero(ok), codes[ok]] = 1.0
+        self.padded, self.onehot = pad, onehot
+
+    def curve(self) -> Curve:
+        return Curve(self.p[:self.n], self.p_valid[:self.n])
+
+
+def _lists_equal(a: Sequence[np.ndarray], b: Sequence[np.ndarray]) -> list[bool]:
+    return [x.shape == y.shape and bool(np.array_equal(x, y)) for x, y in zip(a, b, strict=True)]
+
+
+# ---------------------------------------------------------------------------------------------
+# The online verifier
+
+
+class OnlineVerifier:
+    """The pRCBHT of a fitted :class:`rcbht.prcbht.PRCBHT`, one sample at a time.
+
+    ``model``: a fitted PRCBHT (e.g. :func:`rcbht.prcbht.load_bundled`). ``period_s``: the
+    control period (the filter's sample grid, spec §7.3). ``t0_s``: the start time of the first
+    automaton state (the state file's first entry; 0 for the lab's logs).
+    ``max_gap_periods``: a time step longer than this many periods is a gap; ``on_gap``:
+    ``"error"`` or ``"flag"``. ``derive_every``: samples between the starts of two LLB
+    re-derivations (each spread over several updates). ``name``: the trial name reported by
+    :meth:`finalize`.
+    """
+
+    def __init__(self, model: PRCBHT, *, period_s: float = 0.005, t0_s: float = 0.0,
+                 max_gap_periods: float = 10.0, on_gap: str = "error", derive_every: int = 12,
+                 name: str = "online") -> None:
+        model._check_fitted()
+        if on_gap not in ("error", "flag"):
+            raise ValueError(f"on_gap must be 'error' or 'flag', got {on_gap!r}")
+        if not (period_s > 0 and math.isfinite(period_s)):
+            raise ValueError(f"period_s must be a positive number, got {period_s!r}")
+        self.model = model
+        self.settings = model.settings_
+        self.profile = get_profile(self.settings.taxonomy_profile)
+        self.period_s = float(period_s)
+        self._grid_p = round(self.period_s, 9)
+        self.max_gap_periods = float(max_gap_periods)
+        self.on_gap = on_gap
+        self.derive_every = max(1, int(derive_every))
+        self.name = name
+        s = self.settings
+        self._keys = KEY_TABLES[s.key_table]
+        self._tables = {st: model.tables_[st] for st in STATES}
+        self._pred = {st: llb_filter.static_prediction(tb.transition, tb.prior)
+                      for st, tb in self._tables.items()}
+        self._bel0 = {st: llb_filter.normalize(tb.prior)[0] for st, tb in self._tables.items()}
+        self._t = np.zeros(4096)
+        self._y = np.zeros((4096, 6))
+        self.n = 0
+        self._seg = _Segmenter(self.profile)
+        self._state_times: list[float] = [float(t0_s)]
+        self._llbs: list[np.ndarray] = [np.zeros((0, 17))] * 6
+        self._traces = {st: _StateTrace(st) for st in STATES}
+        self._signature: tuple | None = None
+        self._dirty: set[int] = set()
+        self._last_derived = np.full(6, -10**9)
+        self._job: Iterator[None] | None = None
+        self._last_job_start = -10**9
+        self._errors: dict[int, str] = {}
+        self.gaps: list[tuple[float, float]] = []
+        self._verdict = OnlineVerdict(float("nan"), "success_so_far", "Approach", 0.0)
+        self._final: dict | None = None
+
+    # -- public state ----------------------------------------------------------------------
+    @property
+    def state(self) -> str:
+        """The automaton state now (from ``state`` arguments / :meth:`enter_state`)."""
+        return AUTOMATON_STATES[len(self._state_times) - 1]
+
+    @property
+    def state_times_s(self) -> tuple[float, ...]:
+        """Start times of the states entered so far (the state file's content)."""
+        return tuple(self._state_times)
+
+    @property
+    def t_s(self) -> float:
+        return float(self._t[self.n - 1]) if self.n else float("nan")
+
+    @property
+    def verdict(self) -> OnlineVerdict:
+        return self._verdict
+
+    @property
+    def llb_beliefs(self) -> dict[str, dict[str, float]] | None:
+        """Latest per-axis LLB beliefs of the current filter state ({axis: {LLB: p}}); None
+        before Rotation has a sample."""
+        tr = self._current_trace()
+        if tr is None:
+            return None
+        b = tr.bel[tr.n - 1]
+        return {ax: dict(zip(PROB_LLBS, map(float, b[a]), strict=True))
+                for a, ax in enumerate(AXES)}
+
+    @property
+    def hlb_belief(self) -> dict[str, float | None]:
+        """Latest HLB belief B(k) per state (None for a state without samples)."""
+        out: dict[str, float | None] = {}
+        carried = self._carried()
+        for s in STATES:
+            tr = self._traces[s]
+            if tr.n == 0:
+                out[s] = None
+            else:
+                out[s] = float(self._hlb_values(s, carried[s], tr.p[tr.n - 1:tr.n])[0])
+        return out
+
+    @property
+    def llbs(self) -> dict[str, np.ndarray]:
+        """Current (live) final LLB matrices per axis (llbehStruc, spec §5.4)."""
+        return {ax: self._llbs[a] for a, ax in enumerate(AXES)}
+
+    # -- feeding ---------------------------------------------------------------------------
+    def enter_state(self, state: str, t_s: float) -> None:
+        """The automaton entered ``state`` at ``t_s`` (use before the first sample at or
+        after it; skipped states start at the same time)."""
+        name = _STATE_ALIASES.get(str(state).lower())
+        if name is None:
+            return  # states outside the Pivot Approach's four (e.g. a terminal state)
+        idx = AUTOMATON_STATES.index(name)
+        cur = len(self._state_times) - 1
+        if idx == cur:
+            return
+        if idx < cur:
+            raise SampleError(f"state {name!r} at t={t_s!r}: the automaton cannot go back from "
+                              f"{self.state!r}")
+        t_s = float(t_s)
+        if not math.isfinite(t_s) or t_s < self._state_times[-1]:
+            raise SampleError(f"state {name!r} at t={t_s!r}: before the previous transition "
+                              f"({self._state_times[-1]!r})")
+        while len(self._state_times) <= idx:
+            self._state_times.append(t_s)
+
+    def update(self, t: float, wrench: Sequence[float], state: str | None = None
+               ) -> OnlineVerdict:
+        """Feed one sample: time ``t`` [s], ``wrench`` (Fx, Fy, Fz [N], Mx, My, Mz [Nm]) in the
+        sensor frame of the log, ``state`` the automaton state at t when known (a change is a
+        transition at t). Returns the running verdict."""
+        if self._final is not None:
+            raise SampleError("update after finalize()")
+        w = np.asarray(wrench, dtype=np.float64).reshape(-1)
+        t = float(t)
+        if w.shape != (6,):
+            raise SampleError(f"sample at t={t!r}: wrench must have 6 components, got "
+                              f"{w.shape[0]}")
+        if not math.isfinite(t):
+            raise SampleError(f"sample {self.n}: time is {t!r}")
+        if not np.isfinite(w).all():
+            bad = AXES[int(np.flatnonzero(~np.isfinite(w))[0])]
+            raise SampleError(f"sample at t={t!r}: {bad} is not finite ({w.tolist()})")
+        gap = None
+        if self.n:
+            prev = float(self._t[self.n - 1])
+            if not t > prev:
+                raise SampleError(f"sample at t={t!r}: time does not increase (previous "
+                                  f"{prev!r})")
+            if t - prev > self.max_gap_periods * self.period_s:
+                if self.on_gap == "error":
+                    raise SampleGapError(
+                        f"sample at t={t!r}: gap of {t - prev:.6g} s after {prev!r} "
+                        f"(> {self.max_gap_periods:g} periods of {self.period_s:g} s)")
+                gap = (prev, t)
+        if state is not None:
+            self.enter_state(state, t)
+        if gap is not None:
+            self.gaps.append(gap)
+        if self.n == len(self._t):
+            self._t = np.concatenate([self._t, np.zeros_like(self._t)])
+            self._y = np.concatenate([self._y, np.zeros_like(self._y)])
+        i = self.n
+        self._t[i] = t
+        self._y[i] = w
+        self.n += 1
+        for j in self._seg.push(i, self._t, self._y):
+            self._dirty.add(j)
+        self._schedule()
+        self._refresh_windows()
+        self._advance_grid(gap)
+        self._verdict = self._running_verdict()
+        return self._verdict
+
+    # -- LLB re-derivation -----------------------------------------------------------------
+    def _schedule(self) -> None:
+        if self._job is None and self._dirty and self.n >= 2 and (
+                self.n - self._last_job_start >= self.derive_every):
+            j = min(self._dirty, key=lambda a: (self._last_derived[a], a))
+            self._dirty.discard(j)
+            self._last_derived[j] = self.n
+            self._last_job_start = self.n
+            self._job = self._derive(j)
+        if self._job is not None:
+            try:
+                next(self._job)
+            except StopIteration:
+                self._job = None
+
+    def _derive(self, j: int) -> Iterator[None]:
+        """Re-derive axis j's LLBs from its primitives, one stage per ``next``."""
+        n = self.n
+        if n < self.profile.primitives.domain_rank:
+            return
+        raw6 = self._seg.raw_table(j, self._t, self._y, n)
+        sd = state_vector(self._state_times, float(self._t[n - 1]))
+        prof = self.profile
+        try:
+            domain = prim.axis_domain(self._y[:n, j], prof.primitives)
+            pr = prim.primitives_from_raw(raw6, j, domain, prof)
+            yield
+            rows = mcl.pair_primitives(pr.clean, prof.compositions)
+            yield
+            for _ in range(prof.compositions.cleanup_cycles):
+                new = mcl.clean_up(rows, sd, prof.compositions)
+                if np.array_equal(new, rows):
+                    break
+                rows = new
+                yield
+            llbs = beh.low_level_behaviours(rows, prof.behaviours).final
+        except (prim.PrimitiveError, mcl.CompositionError, beh.RefinementHangError) as exc:
+            self._errors[j] = f"{AXES[j]}: {exc}"
+            return
+        self._errors.pop(j, None)
+        yield
+        self._install(j, llbs)
+
+    def _install(self, j: int, llbs: np.ndarray) -> None:
+        self._llbs[j] = np.asarray(llbs, dtype=np.float64)
+        if self._signature is None:
+            return
+        windows, t_end = self._windows()
+        lists = state_lists(self._llbs[j], windows, t_end)
+        for s in STATES:
+            tr = self._traces[s]
+            if not _lists_equal([tr.lists[j]], [lists[s]])[0]:
+                new = list(tr.lists)
+                new[j] = lists[s]
+                tr.set_lists(new)
+                self._recompute(s, [j])
+
+    # -- state windows and lists -----------------------------------------------------------
+    def _windows(self):
+        t_end = float(self._t[self.n - 1])
+        return state_windows(self._state_times, t_end, self.settings.mating_cap_s), t_end
+
+    def _refresh_windows(self) -> None:
+        """Recompute the LLB lists when the state structure changed (a state reached or
+        completed, the Mating cap passed)."""
+        windows, t_end = self._windows()
+        sig = tuple((w.reached, w.complete, w.start_s if w.reached else None,
+                     w.end_s if (w.complete or w.end_s < t_end) else None)
+                    for w in windows.values())
+        if sig == self._signature:
+            return
+        self._signature = sig
+        per_axis = [state_lists(self._llbs[a], windows, t_end) for a in range(6)]
+        for s in STATES:
+            tr = self._traces[s]
+            lists = [pa[s] for pa in per_axis]
+            changed = [a for a, eq in enumerate(_lists_equal(tr.lists, lists)) if not eq]
+            if changed:
+                tr.set_lists(lists)
+                self._recompute(s, changed)
+
+    # -- the filter ------------------------------------------------------------------------
+    def _recompute(self, s: str, axes: Sequence[int]) -> None:
+        """Beliefs of ``axes`` over the samples state s has so far, from its current lists
+        (the batch's vectorised functions), then its key product."""
+        tr = self._traces[s]
+        if tr.n == 0:
+            return
+        k = tr.n
+        t = tr.t[:k]
+        tb = self._tables[s]
+        for a in axes:
+            entries = tr.lists[a]
+            cur = current_llb(entries, t)[:, None]
+            cum = cumulative_durations(entries, t)[:, None, :]
+            sl = slice(a, a + 1)
+            if self.settings.filter == "code":
+                obs = StateObservations(s, None, t, cur, cum, ())
+                x = sticky_durations(obs)
+                bel, valid = llb_filter.run_code(tb.transition[sl], tb.prior[sl],
+                                                 tb.mean_s[sl], tb.variance_s2[sl], x)
+                tr.sticky[a] = x[-1, 0]
+            else:
+                observed = cur >= 0
+                z = np.take_along_axis(cum, np.maximum(cur, 0)[..., None], axis=2)[..., 0]
+                bel, valid = llb_filter.run_paper(tb.transition[sl], tb.prior[sl],
+                                                  tb.mean_s[sl], tb.variance_s2[sl], z,
+                                                  observed, self.settings.var_floor_s2)
+                if tr.last_bel is None:
+                    tr.last_bel = self._bel0[s].copy()
+                tr.last_bel[a] = bel[-1, 0]
+            tr.bel[:k, a] = bel[:, 0]
+            tr.valid[:k, a] = valid[:, 0] & ~tr.gap[:k]
+        c = key_product(tr.bel[:k], tr.valid[:k], self._keys[s], self.settings.ct_running_max)
+        tr.p[:k] = c.values
+        tr.p_valid[:k] = c.valid
+        for a in range(6):
+            b = np.where(tr.valid[:k, a], tr.bel[:k, a, _CT], -np.inf)
+            tr.runmax[a] = max(0.0, float(b.max()))
+
+    def _advance_grid(self, gap: tuple[float, float] | None) -> None:
+        """Filter steps for the grid samples each reached state gained with this sample."""
+        windows, _ = self._windows()
+        p = self._grid_p
+        for si, s in enumerate(STATES):
+            w = windows[s]
+            if not w.reached:
+                continue
+            tr = self._traces[s]
+            i0 = int(round(w.start_s / p)) + (1 if si == 0 else 0)
+            i1 = int(round(w.end_s / p))
+            if tr.i0 is None:
+                tr.i0 = i0
+            for gi in range(tr.i0 + tr.n, i1 + 1):
+                g = round(gi * p, 9)
+                in_gap = gap is not None and gap[0] + p / 2 < g < gap[1] - p / 2
+                self._step(s, g, in_gap)
+
+    def _step(self, s: str, g: float, in_gap: bool) -> None:
+        tr = self._traces[s]
+        if tr.n == len(tr.t):
+            tr.grow()
+        k = tr.n
+        tb = self._tables[s]
+        e = tr.padded  # (6, m, 3)
+        if e.shape[1]:
+            start, end = e[:, :, 1], e[:, :, 2]
+            inside = (start <= g) & (g < end) & (start != 0) & (end != 0)
+            first = inside.argmax(axis=1)
+            any_in = inside.any(axis=1)
+            cur = np.where(any_in, e[np.arange(6), first, 0].astype(int), -1)
+            part = np.where(start - g <= STEP_TOLERANCE_S, np.minimum(g, end) - start, 0.0)
+            cum = np.einsum("am,amk->ak", part, tr.onehot)
+        else:
+            cur = np.full(6, -1)
+            cum = np.zeros((6, 6))
+        if self.settings.filter == "code":
+            rows = np.flatnonzero(cur >= 0)
+            tr.sticky[rows, cur[rows]] = cum[rows, cur[rows]]
+            lik = llb_filter.tail_likelihood(tr.sticky, tb.mean_s, tb.variance_s2)
+            bel, valid = llb_filter.update(self._pred[s], lik)
+        else:
+            if tr.last_bel is None:
+                tr.last_bel = self._bel0[s].copy()
+            observed = cur >= 0
+            z = cum[np.arange(6), np.maximum(cur, 0)]
+            ll = llb_filter.gaussian_log_density(z[:, None], tb.mean_s[:, None, :],
+                                                 tb.variance_s2[:, None, :],
+                                                 self.settings.var_floor_s2)[:, 0, :]
+            ll = np.where(observed[:, None], ll, 0.0)
+            lik = np.exp(ll - ll.max(axis=-1, keepdims=True))
+            pred = np.einsum("aij,aj->ai", tb.transition, tr.last_bel)
+            post = lik * pred
+            total = post.sum(axis=1, keepdims=True)
+            valid = total[:, 0] > 0.0
+            bel = np.where(valid[:, None], post / np.where(total > 0, total, 1.0),
+                           llb_filter.normalize(pred)[0])
+            np.maximum(bel, llb_filter.BELIEF_FLOOR, out=bel)
+            tr.last_bel = bel
+        if in_gap:
+            valid = np.zeros(6, dtype=bool)
+        tr.t[k] = g
+        tr.gap[k] = in_gap
+        tr.bel[k] = bel
+        tr.valid[k] = valid
+        pk, ok = 1.0, True
+        for a, key in enumerate(self._keys[s]):
+            if key is None:
+                continue
+            if key == "CT" and self.settings.ct_running_max:
+                b = bel[a, _CT] if valid[a] else -math.inf
+                f = bel[a, _CT] if b > tr.runmax[a] else 1.0
+                tr.runmax[a] = max(tr.runmax[a], max(b, 0.0))
+            elif key == "AF":
+                f = bel[a, _AL] + bel[a, _FX]
+            else:
+                f = bel[a, PROB_LLBS.index(key)]
+            pk = pk * f
+            ok = ok and bool(valid[a])
+        tr.p[k] = pk
+        tr.p_valid[k] = ok
+        tr.n = k + 1
+
+    # -- HLB curves and the verdict --------------------------------------------------------
+    def _carried(self) -> dict[str, float]:
+        method = self.settings.hlb_method
+        carried = 0.0 if method == "sum" else 1.0
+        out = {}
+        for s in STATES:
+            out[s] = carried
+            wmax = self._traces[s].curve().window_max(self.settings.window)
+            carried = carried + wmax / 3.0 if method == "sum" else carried * wmax
+        return out
+
+    def _hlb_values(self, s: str, carried: float, p: np.ndarray) -> np.ndarray:
+        return carried + p / 3.0 if self.settings.hlb_method == "sum" else carried * p
+
+    def _current_trace(self) -> _StateTrace | None:
+        st = self.state
+        if st == "Approach" or self._traces[st].n == 0:
+            return None
+        return self._traces[st]
+
+    def _running_verdict(self) -> OnlineVerdict:
+        windows, _ = self._windows()
+        carried = self._carried()
+        s_ = self.settings
+        level = 0.0
+        for s in STATES:
+            w = windows[s]
+            tr = self._traces[s]
+            if not (w.reached and w.complete and tr.n):
+                break
+            if s == "Mating" and not (s_.mating_cap_s is not None and tr.t[tr.n - 1]
+                                      >= round(w.start_s + s_.mating_cap_s, 9) - 1e-9):
+                break  # Mating is judged once its (capped) window is complete
+            c = Curve(self._hlb_values(s, carried[s], tr.p[:tr.n][-s_.window:]),
+                      tr.p_valid[:tr.n][-s_.window:])
+            b = window_statistic(c, s_.window, s_.statistic)
+            theta = self.model.thresholds_[s]
+            ok = b is not None and (b >= theta if s_.comparison == ">=" else b > theta)
+            if not ok:
+                return OnlineVerdict(self.t_s, "failing", s, level)
+            level += 1.0 / 3.0
+        return OnlineVerdict(self.t_s, "success_so_far", self.state, level)
+
+    # -- the end of the log ----------------------------------------------------------------
+    def finalize(self) -> dict:
+        """Derive every axis from the complete log and judge it: the dict of
+        :meth:`rcbht.prcbht.PRCBHT.predict` for the same log. Later updates are refused."""
+        if self._final is not None:
+            return self._final
+        if self.n < 2:
+            raise SampleError("finalize: fewer than 2 samples")
+        self._job = None
+        for j in range(6):
+            for _ in self._derive(j):
+                pass
+        if self._errors:
+            from rcbht.taxonomy import AnalysisError
+
+            raise AnalysisError(f"{self.name}: " + "; ".join(self._errors.values()))
+        trace = self.trace()
+        s = self.settings
+        v = svl_verdict(trace.hlb, self.model.thresholds_, s.window, s.statistic, s.comparison)
+        self._final = _verdict_json(self.name, v)
+        self._verdict = OnlineVerdict(self.t_s, "success" if v.success else "failure",
+                                      v.failed_state or self.state, v.level)
+        return self._final
+
+    def trace(self) -> BeliefTrace:
+        """The belief trace so far in the batch's layout (:class:`rcbht.prcbht.BeliefTrace`;
+        observations are not kept, that field holds the state lists per axis)."""
+        bel = {s: (self._traces[s].bel[:self._traces[s].n].copy(),
+                   self._traces[s].valid[:self._traces[s].n].copy()) for s in STATES}
+        kp = {s: Curve(self._traces[s].p[:self._traces[s].n].copy(),
+                       self._traces[s].p_valid[:self._traces[s].n].copy()) for s in STATES}
+        hlb = hlb_curves(kp, self.settings.window, self.settings.hlb_method)
+        lists = {s: tuple(self._traces[s].lists) for s in STATES}
+        return BeliefTrace(self.name, lists, bel, kp, hlb)
+
+
+# ---------------------------------------------------------------------------------------------
+# Streaming a recorded log
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """What :func:`replay` saw: the verdict each time it changed, the final (batch-equal)
+    result, and the per-update wall time [s]."""
+
+    timeline: list[OnlineVerdict]
+    final: dict
+    update_s: np.ndarray
+    verifier: OnlineVerifier
+
+
+def replay(trial, model: PRCBHT, *, speed: float = 0.0, on_change=None,
+           **verifier_kw) -> ReplayResult:
+    """Stream a recorded :class:`rcbht.trial.Trial` through an :class:`OnlineVerifier`.
+
+    The state file's transitions are entered at their recorded times (the first four: Approach,
+    Rotation, Snap, Mating), before the first sample at or after each. ``speed``: multiple of
+    real time (0 = as fast as possible). ``on_change(verdict)`` is called when the running
+    verdict's status or state changes.
+    """
+    import time
+
+    times = [float(v) for v in trial.state_times_s[:4]]
+    ov = OnlineVerifier(model, period_s=trial.period_s, t0_s=times[0] if times else 0.0,
+                        name=trial.name, **verifier_kw)
+    pending = list(zip(AUTOMATON_STATES[1:], times[1:], strict=False))
+    timeline: list[OnlineVerdict] = []
+    durations = np.zeros(trial.n_samples)
+    t_wall0 = time.perf_counter()
+    t_first = float(trial.time_s[0])
+    last_key = None
+    for i, (t, w) in enumerate(zip(trial.time_s.tolist(), trial.wrench, strict=True)):
+        if speed > 0:
+            lag = (t - t_first) / speed - (time.perf_counter() - t_wall0)
+            if lag > 0:
+                time.sleep(lag)
+        t0 = time.perf_counter()
+        while pending and pending[0][1] <= t:
+            ov.enter_state(*pending.pop(0))
+        v = ov.update(t, w)
+        durations[i] = time.perf_counter() - t0
+        key = (v.status, v.state)
+        if key != last_key:
+            timeline.append(v)
+            last_key = key
+            if on_change is not None:
+                on_change(v)
+    final = ov.finalize()
+    v = ov.verdict
+    if (v.status, v.state) != last_key:
+        timeline.append(v)
+        if on_change is not None:
+            on_change(v)
+    return ReplayResult(timeline, final, durations, ov)
