@@ -290,3 +290,36 @@ def with_calibration(profile: Profile, folder: Path | str) -> Profile:
     """``profile`` using the calibrated gradient thresholds found in ``folder``."""
     calib = read_calibration(folder)
     return profile.replace(primitives=replace(profile.primitives, calibrated_thresholds=calib))
+
+
+# Strategy categories of the original's ``strategySelector`` (spec §8); the data of this project
+# are all "hiro" side-approach strategies, for which the profiles above hold as they are.
+PA10_STRATEGIES = frozenset({"SIM_PA10_ONE_SL_SUCCESS", "SIM_PA10_ONE_PA_SUCCESS"})
+PA_STRATEGIES = frozenset({"SIM_HIRO_ONE_PA_SUCCESS", "SIM_HIRO_ONE_PA_NOISE",
+                           "SIM_PA10_ONE_PA_SUCCESS"})
+HIRO_ERROR_STRATEGIES = frozenset({"SIM_HIRO_ONE_SA_FAILURE", "SIM_HIRO_TWO_SA_FAILURE"})
+BAXTER_STRATEGIES = frozenset({"SIM_BAXTER_ONE_SA_SUCCESS", "SIM_BAXTER_ONE_SA_SUCCES",
+                               "REAL_BAXTER_ONE_SA_SUCCESS", "REAL_BAXTER_ONE_SA_FAILURE"})
+
+
+def for_strategy(profile: Profile, strategy: str) -> Profile:
+    """``profile`` with the strategy-dependent constants of the original (spec §8) for the
+    named strategy type, e.g. ``SIM_PA10_ONE_PA_SUCCESS``: PA strategies fit with R² > 0.70 and
+    ``SIM_TIME_STEP`` 0.001; PA10 strategies use 1000/100/10/1 and no moment scaling; Baxter
+    strategies no moment scaling; the two ``*_FAILURE`` strategies scale moment thresholds
+    below a domain of 4.0. Other names (all HIRO side approach) leave the profile unchanged.
+    Only the ``rcbht-2016`` profile follows the strategy; ``paper-2012`` is returned as is."""
+    if profile.name != "rcbht-2016":
+        return profile
+    prim, comp = profile.primitives, profile.compositions
+    if strategy in PA_STRATEGIES:
+        prim = replace(prim, fit_threshold=0.70)
+        comp = replace(comp, sim_time_step=0.001)
+    if strategy in PA10_STRATEGIES:
+        prim = replace(prim, thresholds=GradientThresholds.symmetric(1000.0, 100.0, 10.0, 1.0),
+                       moment_scale_below_domain=None)
+    elif strategy in BAXTER_STRATEGIES:
+        prim = replace(prim, moment_scale_below_domain=None)
+    elif strategy in HIRO_ERROR_STRATEGIES:
+        prim = replace(prim, moment_scale_below_domain=4.0)
+    return profile.replace(primitives=prim, compositions=comp)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rcbht.profiles import get_profile, profile_names
+from rcbht.profiles import for_strategy, get_profile, profile_names
 from rcbht.trial import (
     TrialFormatError,
     find_trials,
@@ -188,3 +188,18 @@ def test_shared_state_vectors_match_oracle(shared_data):
         assert list(trial_state_vector(trial)) == ref, trial_dir.name
         checked += 1
     assert checked >= 200
+
+
+def test_strategy_constants():
+    base = get_profile()
+    assert for_strategy(base, "SIM_HIRO_ONE_SA_SUCCESS") == base
+    pa10 = for_strategy(base, "SIM_PA10_ONE_PA_SUCCESS")
+    assert pa10.primitives.fit_threshold == 0.70 and pa10.compositions.sim_time_step == 0.001
+    assert pa10.primitives.thresholds.bpos == 100.0
+    assert pa10.primitives.moment_scale_below_domain is None
+    failure = for_strategy(base, "SIM_HIRO_ONE_SA_FAILURE")
+    assert failure.primitives.moment_scale_below_domain == 4.0
+    assert for_strategy(base, "SIM_BAXTER_ONE_SA_SUCCESS").primitives.moment_scale_below_domain \
+        is None
+    paper = get_profile("paper-2012")
+    assert for_strategy(paper, "SIM_PA10_ONE_PA_SUCCESS") == paper
