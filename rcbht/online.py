@@ -69,6 +69,11 @@ AUTOMATON_STATES = ("Approach", *STATES)
 """Automaton states in order; the filter runs on the last three."""
 _STATE_ALIASES = {"approach": "Approach", "rotation": "Rotation", "snap": "Snap",
                   "insertion": "Snap", "mating": "Mating"}
+_AX6 = np.arange(6)
+_ALL_VALID = np.ones(6, dtype=bool)
+_ALL_VALID.setflags(write=False)
+_OBS_TOLERANCE_S = 1e-12
+"""Observation changes smaller than this [s] are summation-order noise, not new LLBs."""
 _FX, _AL, _CT = PROB_LLBS.index("FX"), PROB_LLBS.index("AL"), PROB_LLBS.index("CT")
 
 
@@ -174,8 +179,8 @@ class _Segmenter:
         syy = self.syy[j] - sy * sy / cnt
         with np.errstate(divide="ignore", invalid="ignore"):
             b1 = sty / stt
-            ss_resid = np.maximum(syy - b1 * sty, 0.0)
-            d = int(prim._decide(np.maximum(np.float64(syy), 0.0), ss_resid, p))
+            ss_resid = max(float(syy - b1 * sty), 0.0)
+        d = _decide_window(max(float(syy), 0.0), ss_resid, p)
         s0 = self.w * int(self.a[j])
         if d == 2:
             rsq = prim.rsq_octave(t[s0:i + 1], y[s0:i + 1, j], p)
@@ -204,6 +209,24 @@ class _Segmenter:
         slope, icpt = prim.polyfit_octave(np.ascontiguousarray(t[s0:n]), ys)
         row = _segment_row(t, y[:n, j], s0, last, slope, icpt, ys, self.params)
         return np.array([*self.closed[j], row], dtype=np.float64)
+
+
+def _decide_window(ss_total: float, ss_resid: float, params) -> int:
+    """:func:`rcbht.primitives._decide` for one window (scalar floats): 0 grow, 1 cut,
+    2 too close to a threshold (recompute with the oracle's numerics)."""
+    lo, hi = 1.0 - prim._AMBIGUITY, 1.0 + prim._AMBIGUITY
+    ft, fr = params.ss_total_floor, params.ss_resid_floor
+    ratio_max = 1.0 - params.fit_threshold
+    if ss_total > 0.0:
+        ratio = ss_resid / ss_total
+    else:
+        ratio = math.nan if ss_resid == 0.0 or math.isnan(ss_resid) else math.inf
+    big = ss_total >= ft * hi
+    if ss_total < ft * lo or (big and (ratio < ratio_max * lo or ss_resid < fr * lo)):
+        return 0
+    if big and ss_resid >= fr * hi and ratio > ratio_max * hi:
+        return 1
+    return 2
 
 
 def _segment_row(t: np.ndarray, y: np.ndarray, s0: int, fin: int, slope: float, icpt: float,
@@ -236,19 +259,21 @@ class _StateTrace:
         self.t = np.zeros(capacity)
         self.gap = np.zeros(capacity, dtype=bool)
         self.bel = np.zeros((capacity, 6, 6))
+        self.cur = np.zeros((capacity, 6), dtype=np.int64)  # current LLB per axis
+        self.cum = np.zeros((capacity, 6, 6))  # cumulative durations per axis and LLB
         self.valid = np.zeros((capacity, 6), dtype=bool)
         self.p = np.zeros(capacity)
         self.p_valid = np.zeros(capacity, dtype=bool)
         self.sticky = np.zeros((6, 6))  # code filter: x per axis and hypothesis
-        self.last_bel: np.ndarray | None = None  # paper filter: belief after the last step
+        self.last_bel: list[list[float]] | None = None  # paper filter: belief after the last
         self.runmax = np.zeros(6)  # CT running maximum per axis
         self.lists: list[np.ndarray] = [np.zeros((0, 3))] * 6
-        self.padded = np.zeros((6, 0, 3))
-        self.onehot = np.zeros((6, 0, 6))
+        self.version = 0  # bumped on every change (caches of the verdict)
+        self.set_lists(self.lists)
 
     def grow(self) -> None:
         cap = 2 * len(self.t)
-        for name in ("t", "gap", "bel", "valid", "p", "p_valid"):
+        for name in ("t", "gap", "bel", "cur", "cum", "valid", "p", "p_valid"):
             old = getattr(self, name)
             new = np.zeros((cap, *old.shape[1:]), dtype=old.dtype)
             new[:self.n] = old[:self.n]
@@ -266,6 +291,12 @@ class _StateTrace:
             ok = codes >= 0
             onehot[a, np.flatnonzero(ok), codes[ok]] = 1.0
         self.padded, self.onehot = pad, onehot
+        self.p_start, self.p_end = pad[:, :, 1].copy(), pad[:, :, 2].copy()
+        self.p_usable = (self.p_start != 0) & (self.p_end != 0)
+        self.p_code = pad[:, :, 0].astype(np.int64)
+        self.py_lists = [[(int(c), float(a), float(b)) for c, a, b in e.tolist()]
+                         for e in self.lists]
+        self.version += 1
 
     def curve(self) -> Curve:
         return Curve(self.p[:self.n], self.p_valid[:self.n])
@@ -292,7 +323,7 @@ class OnlineVerifier:
     """
 
     def __init__(self, model: PRCBHT, *, period_s: float = 0.005, t0_s: float = 0.0,
-                 max_gap_periods: float = 10.0, on_gap: str = "error", derive_every: int = 12,
+                 max_gap_periods: float = 10.0, on_gap: str = "error", derive_every: int = 24,
                  name: str = "online") -> None:
         model._check_fitted()
         if on_gap not in ("error", "flag"):
@@ -314,6 +345,13 @@ class OnlineVerifier:
         self._pred = {st: llb_filter.static_prediction(tb.transition, tb.prior)
                       for st, tb in self._tables.items()}
         self._bel0 = {st: llb_filter.normalize(tb.prior)[0] for st, tb in self._tables.items()}
+        self._gauss = {}
+        for st, tb in self._tables.items():
+            v = np.maximum(np.asarray(tb.variance_s2, float), s.var_floor_s2)
+            # gaussian_log_density's terms, (LOG_2PI + log v) summed first as there
+            self._gauss[st] = (tb.mean_s, llb_filter.LOG_2PI + np.log(v), v, tb.transition)
+        self._gauss_lists = {st: tuple(np.asarray(x).tolist() for x in g)
+                             for st, g in self._gauss.items()}
         self._t = np.zeros(4096)
         self._y = np.zeros((4096, 6))
         self.n = 0
@@ -330,6 +368,7 @@ class OnlineVerifier:
         self.gaps: list[tuple[float, float]] = []
         self._verdict = OnlineVerdict(float("nan"), "success_so_far", "Approach", 0.0)
         self._final: dict | None = None
+        self._judged: dict[str, tuple[tuple[int, ...], bool]] = {}
 
     # -- public state ----------------------------------------------------------------------
     @property
@@ -443,9 +482,10 @@ class OnlineVerifier:
         for j in self._seg.push(i, self._t, self._y):
             self._dirty.add(j)
         self._schedule()
-        self._refresh_windows()
-        self._advance_grid(gap)
-        self._verdict = self._running_verdict()
+        windows, _ = self._windows()
+        self._refresh_windows(windows)
+        self._advance_grid(windows, gap)
+        self._verdict = self._running_verdict(windows)
         return self._verdict
 
     # -- LLB re-derivation -----------------------------------------------------------------
@@ -489,33 +529,39 @@ class OnlineVerifier:
             return
         self._errors.pop(j, None)
         yield
-        self._install(j, llbs)
+        yield from self._install(j, llbs)
 
-    def _install(self, j: int, llbs: np.ndarray) -> None:
+    def _install(self, j: int, llbs: np.ndarray) -> Iterator[None]:
+        """Use axis j's new LLBs: its state lists, then (one state per stage) the beliefs
+        of the states whose lists changed."""
         self._llbs[j] = np.asarray(llbs, dtype=np.float64)
-        if self._signature is None:
-            return
-        windows, t_end = self._windows()
-        lists = state_lists(self._llbs[j], windows, t_end)
         for s in STATES:
+            if self._signature is None:
+                return
+            # lists from the windows of now (a transition may have come between stages)
+            windows, t_end = self._windows()
+            lists = state_lists(self._llbs[j], windows, t_end)
             tr = self._traces[s]
             if not _lists_equal([tr.lists[j]], [lists[s]])[0]:
                 new = list(tr.lists)
                 new[j] = lists[s]
                 tr.set_lists(new)
                 self._recompute(s, [j])
+                yield
 
     # -- state windows and lists -----------------------------------------------------------
     def _windows(self):
         t_end = float(self._t[self.n - 1])
         return state_windows(self._state_times, t_end, self.settings.mating_cap_s), t_end
 
-    def _refresh_windows(self) -> None:
+    def _refresh_windows(self, windows) -> None:
         """Recompute the LLB lists when the state structure changed (a state reached or
         completed, the Mating cap passed)."""
-        windows, t_end = self._windows()
+        t_end = float(self._t[self.n - 1])
+        # the in-progress state's end is the data end: it moves every sample but changes no
+        # list (every live LLB ends at or before it), so it is not part of the signature
         sig = tuple((w.reached, w.complete, w.start_s if w.reached else None,
-                     w.end_s if (w.complete or w.end_s < t_end) else None)
+                     w.end_s if w.reached and w.end_s < t_end else None)
                     for w in windows.values())
         if sig == self._signature:
             return
@@ -531,46 +577,59 @@ class OnlineVerifier:
 
     # -- the filter ------------------------------------------------------------------------
     def _recompute(self, s: str, axes: Sequence[int]) -> None:
-        """Beliefs of ``axes`` over the samples state s has so far, from its current lists
-        (the batch's vectorised functions), then its key product."""
+        """After a change of the lists of ``axes`` in state s: the observations of every
+        sample so far from the new lists (the batch's vectorised functions); the beliefs of
+        an axis are recomputed from its first sample whose observation changed (earlier
+        beliefs depend on earlier observations only), then the key product."""
         tr = self._traces[s]
         if tr.n == 0:
             return
         k = tr.n
         t = tr.t[:k]
         tb = self._tables[s]
+        touched = False
         for a in axes:
             entries = tr.lists[a]
-            cur = current_llb(entries, t)[:, None]
-            cum = cumulative_durations(entries, t)[:, None, :]
+            cur = current_llb(entries, t)
+            cum = cumulative_durations(entries, t)
+            diff = (cur != tr.cur[:k, a]) | (np.abs(cum - tr.cum[:k, a]) > _OBS_TOLERANCE_S
+                                             ).any(axis=1)
+            if not diff.any():
+                continue
+            touched = True
+            i = int(diff.argmax())
+            tr.cur[:k, a] = cur
+            tr.cum[:k, a] = cum
             sl = slice(a, a + 1)
             if self.settings.filter == "code":
-                obs = StateObservations(s, None, t, cur, cum, ())
-                x = sticky_durations(obs)
+                obs = StateObservations(s, None, t, cur[:, None], cum[:, None, :], ())
+                x = sticky_durations(obs)[i:]
                 bel, valid = llb_filter.run_code(tb.transition[sl], tb.prior[sl],
                                                  tb.mean_s[sl], tb.variance_s2[sl], x)
                 tr.sticky[a] = x[-1, 0]
             else:
-                observed = cur >= 0
-                z = np.take_along_axis(cum, np.maximum(cur, 0)[..., None], axis=2)[..., 0]
-                bel, valid = llb_filter.run_paper(tb.transition[sl], tb.prior[sl],
-                                                  tb.mean_s[sl], tb.variance_s2[sl], z,
-                                                  observed, self.settings.var_floor_s2)
+                start = tr.bel[i - 1, sl] if i > 0 else tb.prior[sl]
+                observed = cur[i:, None] >= 0
+                z = cum[np.arange(i, k), np.maximum(cur[i:], 0)][:, None]
+                bel, valid = llb_filter.run_paper(tb.transition[sl], start, tb.mean_s[sl],
+                                                  tb.variance_s2[sl], z, observed,
+                                                  self.settings.var_floor_s2)
                 if tr.last_bel is None:
-                    tr.last_bel = self._bel0[s].copy()
-                tr.last_bel[a] = bel[-1, 0]
-            tr.bel[:k, a] = bel[:, 0]
-            tr.valid[:k, a] = valid[:, 0] & ~tr.gap[:k]
+                    tr.last_bel = self._bel0[s].tolist()
+                tr.last_bel[a] = bel[-1, 0].tolist()
+            tr.bel[i:k, a] = bel[:, 0]
+            tr.valid[i:k, a] = valid[:, 0] & ~tr.gap[i:k]
+        if not touched:
+            return
+        tr.version += 1
         c = key_product(tr.bel[:k], tr.valid[:k], self._keys[s], self.settings.ct_running_max)
         tr.p[:k] = c.values
         tr.p_valid[:k] = c.valid
-        for a in range(6):
-            b = np.where(tr.valid[:k, a], tr.bel[:k, a, _CT], -np.inf)
-            tr.runmax[a] = max(0.0, float(b.max()))
+        b = np.where(tr.valid[:k], tr.bel[:k, :, _CT], -np.inf)
+        tr.runmax[:] = np.maximum(b.max(axis=0), 0.0)
 
-    def _advance_grid(self, gap: tuple[float, float] | None) -> None:
+    def _advance_grid(self, windows, gap: tuple[float, float] | None) -> None:
         """Filter steps for the grid samples each reached state gained with this sample."""
-        windows, _ = self._windows()
         p = self._grid_p
         for si, s in enumerate(STATES):
             w = windows[s]
@@ -587,69 +646,105 @@ class OnlineVerifier:
                 self._step(s, g, in_gap)
 
     def _step(self, s: str, g: float, in_gap: bool) -> None:
+        """One filter sample of state s at grid time g, all axes (the batch's formulas)."""
         tr = self._traces[s]
         if tr.n == len(tr.t):
             tr.grow()
         k = tr.n
-        tb = self._tables[s]
-        e = tr.padded  # (6, m, 3)
-        if e.shape[1]:
-            start, end = e[:, :, 1], e[:, :, 2]
-            inside = (start <= g) & (g < end) & (start != 0) & (end != 0)
-            first = inside.argmax(axis=1)
-            any_in = inside.any(axis=1)
-            cur = np.where(any_in, e[np.arange(6), first, 0].astype(int), -1)
-            part = np.where(start - g <= STEP_TOLERANCE_S, np.minimum(g, end) - start, 0.0)
-            cum = np.einsum("am,amk->ak", part, tr.onehot)
-        else:
-            cur = np.full(6, -1)
-            cum = np.zeros((6, 6))
         if self.settings.filter == "code":
+            cur, cum = self._observe_np(tr, g)
             rows = np.flatnonzero(cur >= 0)
             tr.sticky[rows, cur[rows]] = cum[rows, cur[rows]]
+            tb = self._tables[s]
             lik = llb_filter.tail_likelihood(tr.sticky, tb.mean_s, tb.variance_s2)
             bel, valid = llb_filter.update(self._pred[s], lik)
         else:
-            if tr.last_bel is None:
-                tr.last_bel = self._bel0[s].copy()
-            observed = cur >= 0
-            z = cum[np.arange(6), np.maximum(cur, 0)]
-            ll = llb_filter.gaussian_log_density(z[:, None], tb.mean_s[:, None, :],
-                                                 tb.variance_s2[:, None, :],
-                                                 self.settings.var_floor_s2)[:, 0, :]
-            ll = np.where(observed[:, None], ll, 0.0)
-            lik = np.exp(ll - ll.max(axis=-1, keepdims=True))
-            pred = np.einsum("aij,aj->ai", tb.transition, tr.last_bel)
-            post = lik * pred
-            total = post.sum(axis=1, keepdims=True)
-            valid = total[:, 0] > 0.0
-            bel = np.where(valid[:, None], post / np.where(total > 0, total, 1.0),
-                           llb_filter.normalize(pred)[0])
-            np.maximum(bel, llb_filter.BELIEF_FLOOR, out=bel)
-            tr.last_bel = bel
+            # Plain floats: for 6 x 6 numbers this is several times faster than NumPy calls.
+            cur, cum, bel, valid = self._paper_step(tr, s, g)
         if in_gap:
             valid = np.zeros(6, dtype=bool)
         tr.t[k] = g
         tr.gap[k] = in_gap
         tr.bel[k] = bel
+        tr.cur[k] = cur
+        tr.cum[k] = cum
         tr.valid[k] = valid
         pk, ok = 1.0, True
+        b_rows = bel if isinstance(bel, list) else bel.tolist()
+        v_rows = valid if isinstance(valid, list) else valid.tolist()
         for a, key in enumerate(self._keys[s]):
             if key is None:
                 continue
+            row = b_rows[a]
             if key == "CT" and self.settings.ct_running_max:
-                b = bel[a, _CT] if valid[a] else -math.inf
-                f = bel[a, _CT] if b > tr.runmax[a] else 1.0
+                b = row[_CT] if v_rows[a] else -math.inf
+                f = row[_CT] if b > tr.runmax[a] else 1.0
                 tr.runmax[a] = max(tr.runmax[a], max(b, 0.0))
             elif key == "AF":
-                f = bel[a, _AL] + bel[a, _FX]
+                f = row[_AL] + row[_FX]
             else:
-                f = bel[a, PROB_LLBS.index(key)]
+                f = row[PROB_LLBS.index(key)]
             pk = pk * f
-            ok = ok and bool(valid[a])
+            ok = ok and v_rows[a]
         tr.p[k] = pk
         tr.p_valid[k] = ok
         tr.n = k + 1
+        tr.version += 1
+
+    def _observe_np(self, tr: _StateTrace, g: float) -> tuple[np.ndarray, np.ndarray]:
+        """``ReturnLLB`` and ``ExtractCumDuration`` of the six axes at grid time g."""
+        if not tr.padded.shape[1]:
+            return np.full(6, -1), np.zeros((6, 6))
+        start, end = tr.p_start, tr.p_end
+        inside = (start <= g) & (g < end) & tr.p_usable
+        cur = np.where(inside.any(axis=1), tr.p_code[_AX6, inside.argmax(axis=1)], -1)
+        part = np.minimum(g, end) - start
+        part[start - g > STEP_TOLERANCE_S] = 0.0
+        return cur, np.matmul(part[:, None, :], tr.onehot)[:, 0, :]
+
+    def _paper_step(self, tr: _StateTrace, s: str, g: float):
+        """One ``paper-2012`` filter step of the six axes in plain floats (same formulas as
+        :func:`rcbht.llb_filter.run_paper`; sums may differ from NumPy's in the last bit)."""
+        mean_l, c_l, v_l, trans_l = self._gauss_lists[s]
+        last = tr.last_bel if tr.last_bel is not None else self._bel0[s].tolist()
+        curs, cums, bels, valids = [], [], [], []
+        exp = math.exp
+        floor = llb_filter.BELIEF_FLOOR
+        for a in range(6):
+            cur = -1
+            cum = [0.0] * 6
+            for code, start, end in tr.py_lists[a]:
+                if cur < 0 and start <= g < end and start != 0 and end != 0:
+                    cur = code
+                if code >= 0 and not start - g > STEP_TOLERANCE_S:
+                    cum[code] += (g if g < end else end) - start
+            b = last[a]
+            tra = trans_l[a]
+            pred = [tra[i][0] * b[0] + tra[i][1] * b[1] + tra[i][2] * b[2] + tra[i][3] * b[3]
+                    + tra[i][4] * b[4] + tra[i][5] * b[5] for i in range(6)]
+            if cur >= 0:
+                z = cum[cur]
+                mean, c, v = mean_l[a], c_l[a], v_l[a]
+                ll = [-0.5 * (c[i] + (z - mean[i]) * (z - mean[i]) / v[i]) for i in range(6)]
+                top = max(ll)
+                post = [exp(ll[i] - top) * pred[i] for i in range(6)]
+            else:
+                post = pred
+            total = sum(post)
+            if total > 0.0:
+                bel = [max(x / total, floor) for x in post]
+                ok = True
+            else:
+                tp = sum(pred)
+                bel = ([max(x / tp, floor) for x in pred] if tp > 0.0 and math.isfinite(tp)
+                       else [1.0 / 6.0] * 6)
+                ok = False
+            curs.append(cur)
+            cums.append(cum)
+            bels.append(bel)
+            valids.append(ok)
+        tr.last_bel = bels
+        return curs, cums, bels, valids
 
     # -- HLB curves and the verdict --------------------------------------------------------
     def _carried(self) -> dict[str, float]:
@@ -671,24 +766,32 @@ class OnlineVerifier:
             return None
         return self._traces[st]
 
-    def _running_verdict(self) -> OnlineVerdict:
-        windows, _ = self._windows()
-        carried = self._carried()
+    def _running_verdict(self, windows) -> OnlineVerdict:
         s_ = self.settings
         level = 0.0
+        versions: tuple[int, ...] = ()
+        carried = None
         for s in STATES:
             w = windows[s]
             tr = self._traces[s]
+            versions = (*versions, tr.version)
             if not (w.reached and w.complete and tr.n):
                 break
             if s == "Mating" and not (s_.mating_cap_s is not None and tr.t[tr.n - 1]
                                       >= round(w.start_s + s_.mating_cap_s, 9) - 1e-9):
                 break  # Mating is judged once its (capped) window is complete
-            c = Curve(self._hlb_values(s, carried[s], tr.p[:tr.n][-s_.window:]),
-                      tr.p_valid[:tr.n][-s_.window:])
-            b = window_statistic(c, s_.window, s_.statistic)
-            theta = self.model.thresholds_[s]
-            ok = b is not None and (b >= theta if s_.comparison == ">=" else b > theta)
+            cached = self._judged.get(s)
+            if cached is not None and cached[0] == versions:
+                ok = cached[1]
+            else:
+                if carried is None:
+                    carried = self._carried()
+                c = Curve(self._hlb_values(s, carried[s], tr.p[:tr.n][-s_.window:]),
+                          tr.p_valid[:tr.n][-s_.window:])
+                b = window_statistic(c, s_.window, s_.statistic)
+                theta = self.model.thresholds_[s]
+                ok = b is not None and (b >= theta if s_.comparison == ">=" else b > theta)
+                self._judged[s] = (versions, ok)
             if not ok:
                 return OnlineVerdict(self.t_s, "failing", s, level)
             level += 1.0 / 3.0
