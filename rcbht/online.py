@@ -512,10 +512,16 @@ class OnlineVerifier:
         sd = state_vector(self._state_times, float(self._t[n - 1]))
         prof = self.profile
         try:
-            domain = prim.axis_domain(self._y[:n, j], prof.primitives)
-            pr = prim.primitives_from_raw(raw6, j, domain, prof)
+            # the batch's primitives_from_raw, compose_axis and low_level_behaviours, a stage
+            # at a time (each stage is a pure function of the previous one's table)
+            pp = prof.primitives
+            domain = prim.axis_domain(self._y[:n, j], pp)
+            raw, _ = prim.label_segments(raw6, j, domain, pp)
+            merged = prim.merge_repeated(raw, pp)
             yield
-            rows = mcl.pair_primitives(pr.clean, prof.compositions)
+            clean = prim.merge_by_duration(merged, pp)
+            yield
+            rows = mcl.pair_primitives(clean, prof.compositions)
             yield
             for _ in range(prof.compositions.cleanup_cycles):
                 new = mcl.clean_up(rows, sd, prof.compositions)
@@ -523,7 +529,13 @@ class OnlineVerifier:
                     break
                 rows = new
                 yield
-            llbs = beh.low_level_behaviours(rows, prof.behaviours).final
+            llbs = beh.compose(rows, prof.behaviours)
+            for _ in range(prof.behaviours.refinement_cycles):
+                yield
+                refined = beh.refine(llbs, prof.behaviours)
+                if np.array_equal(refined, llbs):
+                    break
+                llbs = refined
         except (prim.PrimitiveError, mcl.CompositionError, beh.RefinementHangError) as exc:
             self._errors[j] = f"{AXES[j]}: {exc}"
             return
