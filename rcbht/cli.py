@@ -154,6 +154,12 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     add_evaluate(sub)
 
 
+def _add_replay(sub: argparse._SubParsersAction) -> None:
+    from .replay_cli import add_replay
+
+    add_replay(sub)
+
+
 # ------------------------------------------------------------------------------------------
 
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
@@ -161,6 +167,7 @@ SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_train,
     _add_verify,
     _add_evaluate,
+    _add_replay,
 ]
 """Registration functions, one per subcommand (add yours here)."""
 

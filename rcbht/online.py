@@ -369,6 +369,8 @@ class OnlineVerifier:
         self._verdict = OnlineVerdict(float("nan"), "success_so_far", "Approach", 0.0)
         self._final: dict | None = None
         self._judged: dict[str, tuple[tuple[int, ...], bool]] = {}
+        self._snap_t = np.full(6, -np.inf)  # data end of each axis's installed LLBs
+        self._awaiting: float | None = None  # end of a completed state not judged yet
 
     # -- public state ----------------------------------------------------------------------
     @property
@@ -490,6 +492,16 @@ class OnlineVerifier:
 
     # -- LLB re-derivation -----------------------------------------------------------------
     def _schedule(self) -> None:
+        urgent = self._awaiting is not None and self._job is None
+        if urgent:
+            # a completed state waits for LLBs derived from data up to its end: catch up
+            # now, without the pause between derivations
+            j = int(np.argmin(self._snap_t))
+            if self._snap_t[j] < self._awaiting:
+                self._dirty.discard(j)
+                self._last_derived[j] = self.n
+                self._last_job_start = self.n
+                self._job = self._derive(j)
         if self._job is None and self._dirty and self.n >= 2 and (
                 self.n - self._last_job_start >= self.derive_every):
             j = min(self._dirty, key=lambda a: (self._last_derived[a], a))
@@ -506,7 +518,9 @@ class OnlineVerifier:
     def _derive(self, j: int) -> Iterator[None]:
         """Re-derive axis j's LLBs from its primitives, one stage per ``next``."""
         n = self.n
+        t_snap = float(self._t[n - 1])
         if n < self.profile.primitives.domain_rank:
+            self._snap_t[j] = t_snap
             return
         raw6 = self._seg.raw_table(j, self._t, self._y, n)
         sd = state_vector(self._state_times, float(self._t[n - 1]))
@@ -538,10 +552,12 @@ class OnlineVerifier:
                 llbs = refined
         except (prim.PrimitiveError, mcl.CompositionError, beh.RefinementHangError) as exc:
             self._errors[j] = f"{AXES[j]}: {exc}"
+            self._snap_t[j] = t_snap
             return
         self._errors.pop(j, None)
         yield
         yield from self._install(j, llbs)
+        self._snap_t[j] = t_snap
 
     def _install(self, j: int, llbs: np.ndarray) -> Iterator[None]:
         """Use axis j's new LLBs: its state lists, then (one state per stage) the beliefs
@@ -779,6 +795,7 @@ class OnlineVerifier:
         return self._traces[st]
 
     def _running_verdict(self, windows) -> OnlineVerdict:
+        self._awaiting = None
         s_ = self.settings
         level = 0.0
         versions: tuple[int, ...] = ()
@@ -792,6 +809,9 @@ class OnlineVerifier:
             if s == "Mating" and not (s_.mating_cap_s is not None and tr.t[tr.n - 1]
                                       >= round(w.start_s + s_.mating_cap_s, 9) - 1e-9):
                 break  # Mating is judged once its (capped) window is complete
+            if self._snap_t.min() < w.end_s:
+                self._awaiting = w.end_s  # judged once every axis's LLBs cover its end
+                break
             cached = self._judged.get(s)
             if cached is not None and cached[0] == versions:
                 ok = cached[1]
