@@ -332,3 +332,18 @@ def test_oracle_all_trials(shared_data):
     assert len(trials) >= 204
     for trial_dir in trials:
         _check_trial(trial_dir)
+
+
+@pytest.mark.shared
+def test_paper_profile_runs_on_shared_trials(shared_data):
+    """paper-2012 differs from the oracle by design; on real logs it runs through both layers
+    and produces only valid classes (u appears only from impulse pairs)."""
+    for trial_dir in _oracle_trials(shared_data, 4):
+        trial = read_trial(trial_dir)
+        sd = trial_state_vector(trial)
+        for pr in segment_axes(trial.time_s, trial.wrench, PAPER):
+            assert set(pr.clean[:, 6].astype(int)) <= set(range(1, 10))
+            res = compose_axis(pr.clean, sd, PAPER)
+            assert len(res.passes) == PAPER.compositions.cleanup_cycles + 1
+            assert set(res.final[:, 0].astype(int)) <= {MC_A, MC_I, MC_D, MC_K, MC_PC, MC_NC,
+                                                       MC_C, MC_U}

@@ -29,7 +29,13 @@ from rcbht.primitives import (
     segment_axis,
     window_fit_octave,
 )
-from rcbht.profiles import AXES, GradientThresholds, get_profile, with_calibration
+from rcbht.profiles import (
+    AXES,
+    GradientThresholds,
+    for_strategy,
+    get_profile,
+    with_calibration,
+)
 from rcbht.trial import find_trials, read_trial
 from rcbht.writers import format_segments, write_segments
 
@@ -201,6 +207,13 @@ def test_moment_axis_scaling():
     assert axis_thresholds(0, 1.0, PARAMS).pimp == 70  # force axes never scaled
     paper = get_profile("paper-2012").primitives
     assert axis_thresholds(4, 0.5, paper).pimp == 1000  # no scaling in paper-2012
+
+
+def test_failure_strategy_scales_moments_below_domain_4():
+    params = for_strategy(P16, "SIM_HIRO_ONE_SA_FAILURE").primitives
+    assert axis_thresholds(4, 3.0, params).pimp == 7.0
+    assert axis_thresholds(4, 4.0, params).pimp == 70.0
+    assert axis_thresholds(4, 3.0, PARAMS).pimp == 70.0  # HIRO side approach: only below 1.9
 
 
 def test_calibrated_thresholds(tmp_path):
