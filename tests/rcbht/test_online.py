@@ -223,3 +223,43 @@ def test_state_cannot_go_back(model):
     ov.enter_state("Rotation", 0.1)
     with pytest.raises(SampleError, match="cannot go back"):
         ov.update(0.105, [0] * 6, state="Approach")
+
+
+# ---------------------------------------------------------------------------------------------
+# rcbht replay
+
+
+def test_replay_cli_prints_timeline_and_final_verdict(capsys, model):
+    from rcbht.cli import main
+
+    d = FIXTURES / "SIMS__Trial__20120427-1122-SideApproach-S"
+    assert main(["replay", str(d)]) == 0
+    out = capsys.readouterr().out
+    batch = model.predict(read_trial(d))
+    assert f"final: {batch['verdict']}" in out
+    for state in ("Approach", "Rotation", "Snap", "Mating"):
+        assert f"success_so_far  {state}" in out
+
+
+def test_replay_cli_json_and_bad_input(capsys, tmp_path):
+    import json
+
+    from rcbht.cli import main
+
+    d = FIXTURES / "SIME__XX+x0.0008-y0.006+r0.1443"
+    assert main(["replay", str(d), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["final"]["verdict"] == "failure"
+    assert doc["timeline"][-1]["status"] == "failure"
+    assert main(["replay", str(tmp_path / "missing")]) == 2
+    assert main(["replay", str(d), "--speed", "-1"]) == 2
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    lines = (d / "R_Torques.dat").read_text().splitlines()
+    lines[300], lines[301] = lines[301], lines[300]  # time goes backwards
+    (bad / "R_Torques.dat").write_text("\n".join(lines) + "\n")
+    (bad / "R_State.dat").write_text((d / "R_State.dat").read_text())
+    capsys.readouterr()
+    assert main(["replay", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "rcbht replay: error:" in err
