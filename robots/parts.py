@@ -216,21 +216,10 @@ class CoverTrayParams:
 
     # ---- female tray
     def female_collision_boxes(self) -> list[Box]:
-        """The boxes anything can touch: nothing reaches below the seated hook tips while the
-        cover rests on the rim, so the floor, the wall below the pockets and the lower wall
-        are visual only (fewer child shapes = cheaper contact tests)."""
-        z_cut = (self.hinge_z_mm + self.hook.tip_z_m / MM) - 1.0
-        out = []
-        for b in self.female_boxes():
-            top = b.xyz[2] + b.size[2] / 2
-            bot = b.xyz[2] - b.size[2] / 2
-            if top <= z_cut * MM + 1e-12:
-                continue
-            if bot < z_cut * MM:
-                bot = z_cut * MM
-                b = Box((b.size[0], b.size[1], top - bot), (b.xyz[0], b.xyz[1], (top + bot) / 2))
-            out.append(b)
-        return out
+        """The boxes that collide: all of them. (Trimming the parts below the seated hook tips
+        to visual-only saved ~5 % of a step but broke a Pivot Approach trial, where tilted
+        hooks reach lower; measured at commit 446f34c.)"""
+        return self.female_boxes()
 
     def female_boxes(self) -> list[Box]:
         y0, y1 = self.outer_y_mm
