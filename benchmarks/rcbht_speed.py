@@ -140,22 +140,27 @@ def bench_verifier(trials: list[Trial]) -> dict:
              if v is not None]
     out: dict = {"verifier_fit_s": None, "verifier_median_ms": None}
     if len({y for _, y in train}) == 2:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model = SnapVerifier().fit([m for m, _ in train], [y for _, y in train])
         out["verifier_fit_s"] = round(time.perf_counter() - t0, 3)
+        out["verifier_fit_cpu_s"] = round(time.process_time() - c0, 3)
         out["verifier_fit_n"] = len(train)
         out["verifier_model"] = model.candidate_
     else:  # no labels (fixtures only): time the predictions of a model fitted on the fly
         model = SnapVerifier(model_type="logistic_regression").fit(
             mats, ["success" if i % 2 else "failure" for i in range(len(mats))])
     model.verify(mats[:1], top_k=8)  # warm-up
-    per_trial = []
+    per_trial, per_trial_cpu = [], []
     for m in mats:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model.verify([m], top_k=8)
         per_trial.append(time.perf_counter() - t0)
-    near_2000 = [t for t, n in zip(per_trial, sizes, strict=True) if 1800 <= n <= 2200]
+        per_trial_cpu.append(time.process_time() - c0)
+    near = [1800 <= n <= 2200 for n in sizes]
+    near_2000 = [t for t, ok in zip(per_trial, near, strict=True) if ok]
+    near_2000_cpu = [t for t, ok in zip(per_trial_cpu, near, strict=True) if ok]
     out["verifier_median_ms"] = _median_ms(near_2000 or per_trial)
+    out["verifier_median_cpu_ms"] = _median_ms(near_2000_cpu or per_trial_cpu)
     out["verifier_median_ms_all"] = _median_ms(per_trial)
     return out
 
