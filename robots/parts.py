@@ -17,13 +17,22 @@ hulls on child links are inflated by 1 mm, seams cost sharpness, contact points 
   faster and without spurious moments; the real lip "seats on either the rim or the rebate
   floor", parts.md 4.3);
 - the lip is kept (it locates the cover in the rebate and jams on the rim when misaligned),
-  made at most rebate width - 0.1 mm thick so that it fits the straightened far rebate;
+  made at most rebate width - 0.2 mm thick so that it fits the straightened far rebate, with
+  0.1 mm clearance each side;
 - each hook is a rigid head on a radial slide with the effective spring k_eff = 13.9 N/mm of
   beam + compliant tray wall (parts.md 6.2; a root hinge, k_theta = k_eff l^2, is available
   as `HookProfile(joint="hinge")`, see its docstring for why it is not the default), and the
-  head mass is inflated to 3 g so that the spring is integrable at 1 kHz (parts.md 8.2);
-- the retention face is 90 deg (the design intent; 78 deg measured at the mesh's resolution
-  limit, parts.md 4.1) with a 0.3 mm crest land;
+  head mass is inflated to 20 g so that the explicit spring is integrable at 1 kHz
+  (omega dt = 0.83; parts.md 8.2, snap-sim.md 3.2);
+- the head is ONE box: lead-in 48 deg as measured, so its retention face is 90 - 48 = 42 deg
+  (78 deg measured, probably 90 by design, parts.md 4.1). A steeper retention face makes the
+  crest sharper than a box corner and needs a second box; its seam caught the catch land and
+  jammed all four hooks at 0.55 mm deflection (measured: 146 N). The land variant stays
+  available (`HookProfile(retention_deg=78)`), not as the default. A 42 deg face is
+  separable: the cover is pulled in after the crest (a short negative Fz dip);
+- the catch ledge is 3.4 mm below the rim instead of 3.65-3.85 so that the 42 deg retention
+  face clears it once the hook has sprung back (otherwise the seated hooks stay loaded
+  against the ledge and pull the cover down and sideways: measured 3-4 N lateral, 0.45 N m);
 - friction mu = 0.3, the low end of the material range (parts.md 5.6), which matches the
   authors' real insertion forces (parts.md 7, reading 3) and keeps the straight 4-snap push
   of the tests below 100 N.

@@ -164,3 +164,26 @@ def test_100_randomized_insertions_stay_finite(kin):
         engaged += bool(log["engaged"][-1])
     w.close()
     assert 25 <= engaged < 100
+
+
+def test_pivot_filter_and_seeded_noise():
+    """pivot.md 4.5: the filter as coded (first order, state from zero) reproduces the first
+    logged samples 0.0373, 0.1849, 0.3216 for a constant input (to 1 %); noise is bounded
+    and seeded."""
+    from robots.sensor import WrenchPipeline
+    from robots.world import _PIVOT_IIR
+    f = WrenchPipeline(iir=_PIVOT_IIR)
+    c = 0.0373 / _PIVOT_IIR[0]
+    out = []
+    for _ in range(3):
+        f.update(np.full(6, c), np.eye(3))
+        out.append(f.wrench_sensor[0])
+    assert np.allclose(out, [0.0373, 0.1849, 0.3216], rtol=0.01)   # log input ~constant
+    a = WrenchPipeline(noise_force_N=5e-4, noise_moment_Nm=5e-5, seed=1)
+    b = WrenchPipeline(noise_force_N=5e-4, noise_moment_Nm=5e-5, seed=1)
+    for _ in range(20):
+        a.update(np.zeros(6), np.eye(3))
+        b.update(np.zeros(6), np.eye(3))
+        assert np.array_equal(a.wrench_sensor, b.wrench_sensor)
+        assert np.all(np.abs(a.wrench_sensor[:3]) <= 5e-4)
+        assert np.all(np.abs(a.wrench_sensor[3:]) <= 5e-5)
