@@ -110,6 +110,35 @@ def classify_gradients(g: np.ndarray, th: GradientThresholds, params: PrimitiveP
     :class:`PrimitiveError`. With ``params.nimp_inclusive`` slopes <= nimp are nimp.
     """
     g = np.asarray(g, dtype=np.float64)
+    if not (th.nimp < th.bneg < th.mneg < th.sneg < 0 < th.spos < th.mpos < th.bpos < th.pimp):
+        return _classify_in_order(g, th, params, axis_index)
+    # negative side: intervals closed on the right, nimp < g <= bneg ... sneg < g < 0 (cons);
+    # non-negative side: closed on the left, 0 <= g < spos (cons) ... g >= pimp
+    neg = np.searchsorted(np.array([th.nimp, th.bneg, th.mneg, th.sneg]), g, side="left")
+    pos = np.searchsorted(np.array([th.spos, th.mpos, th.bpos, th.pimp]), g, side="right")
+    labels = np.where(g < 0, np.array([NIMP, BNEG, MNEG, SNEG, CONS])[neg],
+                      np.array([CONS, SPOS, MPOS, BPOS, PIMP])[pos])
+    at_nimp = g == th.nimp
+    if at_nimp.any():
+        labels = labels.copy()
+        labels[at_nimp] = NIMP if params.nimp_inclusive else 0
+    labels = np.where(np.isnan(g), 0, labels)
+    return _checked(labels, g, th, axis_index)
+
+
+def _checked(labels: np.ndarray, g: np.ndarray, th: GradientThresholds,
+             axis_index: int) -> np.ndarray:
+    if (labels == 0).any():
+        bad = float(g[np.flatnonzero(labels == 0)[0]])
+        raise PrimitiveError(
+            f"axis {AXES[axis_index]}: gradient {bad!r} has no label in the original "
+            f"(equal to nimp {th.nimp!r} or NaN; spec E-9)")
+    return labels.astype(np.float64)
+
+
+def _classify_in_order(g: np.ndarray, th: GradientThresholds, params: PrimitiveParams,
+                       axis_index: int) -> np.ndarray:
+    """The original's tests in its order (any thresholds, e.g. an odd calibration file)."""
     conds = [
         g >= th.pimp,
         (g >= th.bpos) & (g < th.pimp),
@@ -124,12 +153,7 @@ def classify_gradients(g: np.ndarray, th: GradientThresholds, params: PrimitiveP
     ]
     labels = np.select(conds, [PIMP, BPOS, MPOS, SPOS, CONS, NIMP, BNEG, MNEG, SNEG, CONS],
                        default=0)
-    if (labels == 0).any():
-        bad = float(g[np.flatnonzero(labels == 0)[0]])
-        raise PrimitiveError(
-            f"axis {AXES[axis_index]}: gradient {bad!r} has no label in the original "
-            f"(equal to nimp {th.nimp!r} or NaN; spec E-9)")
-    return labels.astype(np.float64)
+    return _checked(labels, g, th, axis_index)
 
 
 # --------------------------------------------------------------------------------------------
@@ -256,7 +280,7 @@ class _Windows:
 
     decision: np.ndarray  # (naxes, nb, K) int8
     slope: np.ndarray  # (naxes, nb, K)
-    icpt: np.ndarray
+    icpt: np.ndarray | None  # None: only the decisions were kept
 
 
 def _block_stats(t: np.ndarray, y: np.ndarray, w: int, nb: int):
@@ -270,9 +294,11 @@ def _block_stats(t: np.ndarray, y: np.ndarray, w: int, nb: int):
             (dy * dy).sum(axis=2))
 
 
-def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams) -> _Windows:
+def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams,
+                  with_fits: bool = True) -> _Windows:
     """Windows [w·a, w·(a+k)] for every start block a and k = 1..K blocks, all axes: block
-    statistics merged step by step (Chan et al.'s pairwise update, stable), then decided."""
+    statistics merged step by step (Chan et al.'s pairwise update, stable), then decided.
+    ``with_fits`` also keeps their closed-form lines (``numerics="fast"`` uses them)."""
     w = params.window_length
     n = t.shape[0]
     naxes = y.shape[0]
@@ -285,11 +311,12 @@ def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams) -> _Win
     _, bmt, bmy, bmtt, bmty, bmyy = _block_stats(t, y, w, nb)
     nB = float(w)
     # running statistics per start, columns = number of blocks merged
-    mt = np.full((nb, kmax), np.nan)
     mtt = np.full((nb, kmax), np.nan)
-    my = np.full(shape, np.nan)
     mty = np.full(shape, np.nan)
     myy = np.full(shape, np.nan)
+    if with_fits:
+        mt = np.full((nb, kmax), np.nan)
+        my = np.full(shape, np.nan)
     starts = np.arange(nb) * w
     cmt = t[starts]
     cmy = y[:, starts]
@@ -311,16 +338,17 @@ def _window_table(t: np.ndarray, y: np.ndarray, params: PrimitiveParams) -> _Win
         cmty = cmty[:, :m] + bmty[:, k - 1:k - 1 + m] + d_y * d_tf
         cmyy = cmyy[:, :m] + bmyy[:, k - 1:k - 1 + m] + d_y * d_y * f
         na = ntot
-        mt[:m, k - 1] = cmt
         mtt[:m, k - 1] = cmtt
-        my[:, :m, k - 1] = cmy
         mty[:, :m, k - 1] = cmty
         myy[:, :m, k - 1] = cmyy
+        if with_fits:
+            mt[:m, k - 1] = cmt
+            my[:, :m, k - 1] = cmy
     with np.errstate(invalid="ignore"):
         b1 = mty / mtt
         ss_resid = np.maximum(myy - b1 * mty, 0.0)
         decision = _decide(myy, ss_resid, params)
-        icpt = my - b1 * mt
+        icpt = my - b1 * mt if with_fits else None
     return _Windows(decision, b1, icpt)
 
 
@@ -339,7 +367,8 @@ def _scan_axis(t, y, axis, table: _Windows, params: PrimitiveParams, vdm: np.nda
     last = n - 1
     dec_tab = table.decision[axis]
     kmax = dec_tab.shape[1] if dec_tab.shape[0] else 0
-    slope_tab, icpt_tab = table.slope[axis], table.icpt[axis]
+    slope_tab = table.slope[axis]
+    icpt_tab = None if table.icpt is None else table.icpt[axis]
     ext: dict[int, tuple] = {}  # start block -> (first k, decisions, slopes, intercepts)
 
     def extended(a: int, k: int) -> tuple[int, float, float]:
@@ -411,7 +440,8 @@ def _scan_axis(t, y, axis, table: _Windows, params: PrimitiveParams, vdm: np.nda
             continue
         # cut: the segment takes the failing window's fit and slope (E-3)
         if k <= kmax:
-            b1, b0 = float(slope_tab[a, k - 1]), float(icpt_tab[a, k - 1])
+            b1 = float(slope_tab[a, k - 1])
+            b0 = math.nan if icpt_tab is None else float(icpt_tab[a, k - 1])
         else:
             _, b1, b0 = extended(a, k)
         special = k == 1 and a == 0  # the first window 1..6 failed: keep all of it
@@ -539,7 +569,7 @@ def segment_raw(time_s: np.ndarray, values: np.ndarray, profile: Profile,
         raise ValueError("time_s and values must be finite")
     if not (np.diff(t) > 0).all():
         raise ValueError("time_s must be strictly increasing")
-    table = _window_table(t, y2, params)
+    table = _window_table(t, y2, params, with_fits=numerics == "fast")
     vdm = vandermonde(t)
     per_axis = [np.array(_scan_axis(t, y2[j], j, table, params, vdm), dtype=np.float64)
                 for j in range(y2.shape[0])]
