@@ -399,8 +399,9 @@ def format_report(rows: list[Row]) -> str:
                if s.total else "no trials")
         tgt = f"{100 * c.target:.0f}%" if c.target is not None else "-"
         res = "info" if c.target is None else ("PASS" if r.passed else "FAIL")
+        failed = f", {len(r.skipped)} could not be analysed" if r.skipped else ""
         lines.append(f"{c.layer:44s} {c.oracle:15s} {fig:>22s} {tgt:>8s}  {res}"
-                     f"  [{r.n_trials} trials]")
+                     f"  [{r.n_trials} trials{failed}]")
     return "\n".join(lines)
 
 
