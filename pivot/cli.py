@@ -70,6 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
     run.add_argument("--video", action="store_true", help="also write run.gif (slower)")
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
+    run.add_argument("--online", action="store_true",
+                     help="run the online pRCBHT verifier in the loop: print its verdict when "
+                          "it changes, write R_Verdict.dat (one line per control period)")
+    run.add_argument("--online-abort", choices=("Rotation", "Snap", "Mating", "any"),
+                     metavar="STATE", help="with --online: abort the trial as soon as the "
+                     "verifier says STATE (Rotation, Snap, Mating or any) failed")
     try:
         from pivot.sweep import add_sweep_arguments
 
@@ -145,8 +151,38 @@ def format_summary(summary: dict, verifier: dict | None) -> str:
             tail = f", failed in {fs}" if fs else ""
             agree = "  [agrees]" if v == summary["outcome"] else "  [disagrees]"
             lines.append(f"verifier (pRCBHT): {str(v).upper()}{tail}{agree}")
+    online = summary.get("online")
+    if online is not None:
+        if "error" in online:
+            lines.append(f"online verifier: unavailable ({online['error']})")
+        else:
+            line = f"online verifier: {online['verdict'].upper()}"
+            if online["failed_state"]:
+                line += f", failed in {online['failed_state']}"
+            if online["first_failing_s"] is not None:
+                line += (f"; first 'failing' ({online['first_failing_state']}) at "
+                         f"{online['first_failing_s']:.3f} s, {online['lead_time_s']:.3f} s "
+                         "before the end")
+            lines.append(line + "  (R_Verdict.dat)")
     lines.append(f"logs: {summary['folder']}  ({summary['wall_s']:.1f} s wall)")
     return "\n".join(lines)
+
+
+def _online_summary(hook, result) -> dict:
+    """Final online verdict (= batch on the written folder), first 'failing' and lead time."""
+    try:
+        final = hook.finish()
+    except Exception as exc:  # noqa: BLE001 - a verifier problem must not fail the run
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    if result.folder is not None:
+        hook.write(result.folder)
+    first = hook.first_failing()
+    return {"verdict": final["verdict"], "failed_state": final["failed_state"],
+            "first_failing_s": None if first is None else first.t_s,
+            "first_failing_state": None if first is None else first.state,
+            "lead_time_s": None if first is None else round(result.duration_s - first.t_s, 3),
+            "rejected_samples": len(hook.rejected),
+            "changes": [[c.t_s, c.status, c.state] for c in hook.changes]}
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -169,8 +205,20 @@ def run_command(args: argparse.Namespace) -> int:
         profile=args.profile, plot=True, gui=args.gui,
         gif_path=(out / "run.gif") if args.video else None,
     )
-    result = run_trial(config)
+    hook, guards = None, []
+    if args.online or args.online_abort:
+        from pivot.automaton import Guard
+        from pivot.online_hook import OnlineHook, VerifierSaysFailed
+
+        hook = OnlineHook(stream=None if args.json else sys.stdout)
+        if args.online_abort:
+            state = None if args.online_abort == "any" else args.online_abort
+            guards.append(Guard(VerifierSaysFailed(hook, state),
+                                f"online verifier: {args.online_abort} failed"))
+    result = run_trial(config, observers=[hook] if hook else (), guards=guards)
     summary = result.summary()
+    if hook is not None:
+        summary["online"] = _online_summary(hook, result)
     verifier = _verifier_verdict(result.folder) if result.folder else None
     if verifier is not None:
         summary["verifier"] = verifier

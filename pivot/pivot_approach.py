@@ -1,22 +1,30 @@
 """The Pivot Approach (paper §III, Fig. 3) declared with the generic automaton.
 
-    Approach  (Φ_APR, tilted guarded approach along the waypoints)
+    Approach  (Φ_APR: tilted guarded approach along the waypoints, pose tracking via the QP)
         -> Rotation   when t > 0.8 t_last_waypoint and Fx_S > 9 N
-    Rotation  (π_ROT = moment ◁ force: f_ref {10, 0, 0.25} N, m_ref {0, 20, 0} N m in S)
-        -> Snap       when My_S > 0.60 N m          (code-2016: t > 4.5 s and q4 < 0.4455)
-    Snap      (π_CI, compliant insertion, force ▷ moment)
-        -> Mating     on the snap event: the filtered force drops faster than a rate
-                      (the snap impulse), or the part lies flat (code-2016: pitch_W < -1.552)
-    Mating    (π_MAT: hold and settle)
+    Rotation  (π_ROT = moment ◁ force: f_ref {10, 0, 0.25} N, m_ref {0, 20, 0} N m in S;
+               the moment reference acts as a pivot-rate command, pivot.md §2.5)
+        -> Snap       when My_S > 0.60 N m   (code-2016: t > 4.5 s and q4 < 0.4455)
+    Snap      (π_CI, logged as Snap; two sub-states like code-2016's Insertion/SubInsertion)
+        Insertion     the cover pivots flat about the TCP (the pivot edge) at the Rotation's
+                      rate while the force controller keeps pressing (10 N)
+        -> SubInsertion (not logged)  when the part is flat (pitch_W < -1.567)
+        SubInsertion  compliant push (40 N along the vertical, x, y and attitude held)
+        -> Mating     on the snap event: the filtered Fz_W falls faster than 1000 N/s (the
+                      paper's snap impulse), or the push holds its force for 1 s (seated)
+    Mating    (π_MAT: hold, no controller)
         -> End        after the settle time (1.0 s, the original's mating2EndTime)
 
 Timeouts (a flag in the original, pivot.md §1.5, §10.12) end a trial that cannot progress:
-Approach without contact and Snap without a snap event go to ``End``; the ground truth then
-says failure. Guards send any state to ``Abort`` (hold position): a non-finite wrench, or a
-force above the profile's limit (60 N by default).
+Approach without contact, Rotation without pivoting, Snap without a snap event go to ``End``;
+the ground truth then says failure. Guards send any state to ``Abort`` (hold position): a
+non-finite wrench, or a force above the profile's limit (60 N by default).
 """
 
 from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
 
 from pivot.automaton import Automaton, Guard, State, Transition
 from pivot.predicates import (
@@ -102,9 +110,26 @@ def pivot_approach(
 
     mating_tr = [Transition(time_in_state() >= p.mating_settle_s, END, "settled")]
 
+    base_target = insertion_target or approach_target
+
+    def shifted(offset_m: float, tilt_rad: float = 0.0) -> TargetFn:
+        def target(t: float):
+            pos, R = base_target(t)
+            R = np.asarray(R)
+            if tilt_rad:
+                # near (robot-side) edge down by tilt_rad about the cover's long axis
+                R = pin.exp3(-tilt_rad * R[:, 1]) @ R
+            # toward the pivot edge (the TCP frame's -z axis is the part's forward when flat)
+            return np.asarray(pos) - offset_m * R[:, 2], R
+
+        return target
+
+    snap_target = shifted(p.snap_forward_offset_m)
     if p.snap_mode == "hybrid":
+
         snap_template = HybridInsertionTemplate(
-            rig, insertion_target or approach_target, p.snap, p.snap_pose_gain_per_cycle
+            rig, snap_target, p.snap, p.snap_pose_gain_per_cycle,
+            rotation_rate_rad_s=p.snap_rotation_rate_rad_s,
         )
     else:
         snap_template = ForceMomentTemplate(rig, p.snap)
@@ -114,7 +139,8 @@ def pivot_approach(
         )
     elif p.subinsertion_mode == "hybrid":
         sub_template = HybridInsertionTemplate(
-            rig, insertion_target or approach_target, p.subinsertion, p.snap_pose_gain_per_cycle
+            rig, shifted(p.push_forward_offset_m, p.push_tilt_rad), p.subinsertion,
+            p.snap_pose_gain_per_cycle
         )
     else:
         sub_template = ForceMomentTemplate(rig, p.subinsertion)

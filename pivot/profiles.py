@@ -105,9 +105,13 @@ class PivotProfile:
     snap: StateGains = StateGains((10.0, 0.0, 0.25), (0.0, 20.0, 0.0), 5.0e-5, 1.05e-5)
     snap_mode: str = "force-moment"  # or "hybrid": pose-held x, y, attitude + vertical force
     subinsertion_mode: str = "hybrid"  # or "moment-force" (code-2016), "push"
+    push_forward_offset_m: float = 0.0  # SubInsertion: hold the cover this far toward the pivot
+    push_tilt_rad: float = 0.002  # SubInsertion: near edge this much below flat (presses it)
     push_speed_m_s: float = 0.01
     push_depth_m: float = 0.004
     snap_pose_gain_per_cycle: float = 0.05
+    snap_rotation_rate_rad_s: float = 0.042  # hybrid Snap: attitude to flat at this rate
+    snap_forward_offset_m: float = 0.0  # hybrid Snap: hold the cover this far toward the pivot
     snap_flat_pitch_rad: float = -1.552  # pitch_W below this = part flat -> SubInsertion
     subinsertion: StateGains = StateGains(
         (25.0, 0.0, 0.25), (0.0, 0.0, 0.0), 5.0e-5, 3.5e-5, dominant="moment"
@@ -115,7 +119,7 @@ class PivotProfile:
     snap_drop_rate_N_per_s: float = 1000.0  # snap impulse: filtered Fz_W falls faster (N/s)
     snap_min_force_N: float = 15.0  # ... from at least this pressing force
     seated_force_fraction: float = 0.8  # or: Fz_W held above this x the push reference ...
-    seated_hold_s: float = 0.3  # ... for this long (the seat stops the push)
+    seated_hold_s: float = 1.0  # ... for this long (the seat stops the push)
     snap_timeout_s: float = 6.0  # no snap event within this time -> End (failure)
     # -- Mating (π_MAT): hold and settle, pivot.md §1.2, §1.4
     mating_settle_s: float = 1.0  # mating2EndTime
@@ -144,12 +148,39 @@ class PivotProfile:
         return float(self.waypoints[-1][0])
 
 
+OUR_PHYSICS = (
+    "waypoints: the authors' file is in their controller frame (ikfast chain, WAIST at "
+    "z 0.45) and does not transfer; ours keep times, pitches and the segment-2 motion and "
+    "end on the seated pivot point of our tray, 1 mm low (CELL_WAYPOINTS).",
+    "K_M (Rotation) 1.05e-5 rad/(N m) per cycle: the paper gives no gain; with m_ref,y = 20 "
+    "N m this pivots at the authors' simulated rate, 0.042 rad/s (pivot.md §2.5), so the "
+    "Rotation lasts ~4 s as in their logs instead of ~13 s with code-2016's K_M.",
+    "moment controller on the world y axis only (moment_axes_W = 0,1,0): our tray's pivot "
+    "edge is straight (robots straightened the bowed wall), so the contact jumps between the "
+    "edge's ends and Mx flips sign; a roll/yaw moment loop on that signal rolls the cover "
+    "sideways into the pockets' 0.2 mm lateral clearance.",
+    "Snap: the paper gives no numbers for pi_CI; code-2016 splits it into Insertion and an "
+    "unlogged SubInsertion. In our box-geometry parts the near hooks meet their land at ~4 "
+    "deg of tilt, where a force/moment pivot about the wrist swings them 0.3-0.5 mm outward "
+    "onto the land corner (measured). So Insertion pivots the cover flat about the TCP "
+    "(the pivot edge) with x, y held (hybrid pose/force), and SubInsertion pushes with 40 N "
+    "vertically: the 4-hook push needs ~42 N peak (robots' straight insertion).",
+    "SubInsertion attitude 0.002 rad (0.1 deg) past flat, near edge down: the authors' "
+    "Mating shows the near side loaded (My > 0 in all their successes); 0.1 deg stays "
+    "inside the ground truth's seat tilt tolerance (0.35 deg).",
+    "snap event: the paper's 1000 N/s impulse on the filtered Fz_W, or the push holding its "
+    "force for 1 s (our seated cover under force control shows a small drop only).",
+    "cell: hook radial clearance 0.3 mm (robots default 0.12) and robots' lateral wrist "
+    "compliance on (pivot.world): see pivot.world.default_parts.",
+)
+
 PAPER = PivotProfile(
     name="paper",
     description=(
         "Seed paper §III-A (= code-2012): f_ref {10,0,0.25} N, m_ref {0,20,0} N m in S, "
         "Fx > 9 N, My > 0.60 N m, Butterworth 2nd order 9.5 Hz."
     ),
+    deviations_from_source=OUR_PHYSICS,
 )
 
 CODE_2016 = PivotProfile(
@@ -170,6 +201,12 @@ CODE_2016 = PivotProfile(
     subinsertion=StateGains((15.0, 0.0, 0.0), (0.0, 0.0, 0.0), 5.0e-5, 3.5e-5, dominant="moment"),
     subinsertion_mode="moment-force",
     filter_ba=AS_CODED_1ST_ORDER,
+    deviations_from_source=(
+        "code-2016 numbers as far as our model allows: Rotation, Insertion (F ▷ M, pivoting "
+        "about the wrist) and SubInsertion (M ▷ F, m_ref = 0) as coded, with the q4 and "
+        "pitch thresholds of pivot.md §6; waypoints as in the paper profile. Not tuned for "
+        "our parts: the near hooks jam at the tilt where they meet the land (see paper).",
+    ),
 )
 
 PROFILES: dict[str, PivotProfile] = {p.name: p for p in (PAPER, CODE_2016)}

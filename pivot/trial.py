@@ -31,7 +31,7 @@ import numpy as np
 
 from controlbasis.qp import QPResolver
 from controlbasis.sensors import FrameSensor, WrenchSensor
-from pivot.automaton import Automaton
+from pivot.automaton import Automaton, Guard
 from pivot.deviations import Deviation, apply_deviation, rot_z, start_pose_noise
 from pivot.logs import TrialLog, write_trial
 from pivot.pivot_approach import PIVOT_STATES, pivot_approach
@@ -236,12 +236,15 @@ def run_trial(
     *,
     observers: Sequence[Callable[[Signals, str], None]] = (),
     world: HiroSnapWorld | None = None,
+    guards: Sequence[Guard] = (),
 ) -> TrialResult:
     """Run one trial; never raises on simulation trouble (it aborts and records why).
 
     ``observers`` are called once per cycle with the cycle's :class:`Signals` and the current
     state name (e.g. an online verifier); ``world`` lets a caller reuse a built world (it is
-    reset with the config's seed).
+    reset with the config's seed); ``guards`` are extra safety guards of the automaton (e.g.
+    :class:`pivot.online_hook.VerifierSaysFailed`: abort when the online verifier says a
+    state failed).
     """
     wall0 = _time.perf_counter()
     profile = config.resolved_profile()
@@ -283,6 +286,8 @@ def run_trial(
     target = approach_target_fn(profile, start, deviation, world.approach_waypoints(profile))
     insertion = insertion_target_fn(target, world.approach_waypoints(profile), deviation)
     automaton: Automaton = pivot_approach(rig, profile, target, insertion)
+    if guards:
+        automaton.guards = [*automaton.guards, *guards]
     resolver = QPResolver(arm, dt=dt)
     log = TrialLog()
 

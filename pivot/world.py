@@ -13,6 +13,8 @@ import numpy as np
 from controlbasis.effector import Effector
 from controlbasis.model import RobotModel
 
+RADIAL_CLEARANCE_MM = 0.3
+LATERAL_COMPLIANCE = True
 SENSOR_FRAME = "r_wrist_ft"
 TOOL_FRAME = "r_tool"
 
@@ -58,7 +60,7 @@ def default_parts():
     from robots.parts import CoverTrayParams
     from robots.snaps import HookProfile
 
-    return CoverTrayParams(hook=HookProfile(radial_clearance_mm=0.3))
+    return CoverTrayParams(hook=HookProfile(radial_clearance_mm=RADIAL_CLEARANCE_MM))
 
 
 class HiroSnapWorld:
@@ -75,10 +77,14 @@ class HiroSnapWorld:
     #: World settings the Pivot Approach relies on. Soft contacts (snap-sim.md §0: "if
     #: moments matter"): the Rotation -> Snap transition reads My, and hard box contacts
     #: under force control chatter and give spurious moments.
-    WORLD_SETTINGS: dict = {}
+    WORLD_SETTINGS: dict = {"contact_stiffness_N_per_m": 1e6}
 
-    def __init__(self, gui: bool = False, parts: object | None = None, **world_settings):
+    def __init__(self, gui: bool = False, parts: object | None = None,
+                 lateral_compliance: bool | None = None, **world_settings):
         self.gui = gui
+        if lateral_compliance is None:
+            lateral_compliance = LATERAL_COMPLIANCE
+        self.lateral_compliance = lateral_compliance
         self.parts = parts if parts is not None else default_parts()
         self.settings = {**self.WORLD_SETTINGS, **world_settings}
         self._w = None
@@ -96,7 +102,12 @@ class HiroSnapWorld:
         q15[list(RARM_INDICES)] = np.asarray(q_arm_rad, float)
         if self._w is None:
             config = WorldConfig(q_init=q15, gui=self.gui, **self.settings)
-            self._w = SnapWorld(parts=self.parts, config=config)
+            mount = None
+            if self.lateral_compliance:
+                from robots.parts import HandMount
+
+                mount = HandMount(lateral_compliance=True)
+            self._w = SnapWorld(parts=self.parts, config=config, mount=mount)
             if seed != 0:
                 self._w.reset(seed)
         else:
