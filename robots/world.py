@@ -121,6 +121,13 @@ class WorldConfig:
             raise ValueError("ft_noise_force_N/ft_noise_moment_Nm: must be >= 0")
         if len(self.q_init) != len(hiro.JOINT_NAMES):
             raise ValueError(f"q_init: needs {len(hiro.JOINT_NAMES)} values (JOINT_NAMES order)")
+        q = np.asarray(self.q_init, dtype=float)
+        lo, hi, _ = hiro.joint_limits()
+        bad = np.where(~np.isfinite(q) | (q < lo - 1e-9) | (q > hi + 1e-9))[0]
+        if len(bad):
+            k = int(bad[0])
+            raise ValueError(f"q_init: {hiro.JOINT_NAMES[k]} = {q[k]:.4g} rad is outside its "
+                             f"limits [{lo[k]:.4g}, {hi[k]:.4g}]")
 
 
 class SnapWorld:
@@ -159,20 +166,30 @@ class SnapWorld:
         """Pose of the tray frame F in W (R = I)."""
         self.cid: int | None = None
         self._seed = 0
-        self.reset(0)
+        try:
+            self.reset(0)
+        except BaseException:
+            self.close()
+            raise
 
     # ------------------------------------------------------------------ build
     def _connect(self) -> int:
         if self.cid is not None:
             p.resetSimulation(physicsClientId=self.cid)
             return self.cid
-        mode = p.GUI if self.config.gui else p.DIRECT
-        return p.connect(mode)
+        if not self.config.gui:
+            return p.connect(p.DIRECT)
+        cid = p.connect(p.GUI)
+        if cid < 0:
+            raise RuntimeError("gui: cannot open the PyBullet GUI (no display?); use gui=False "
+                               "and snapshot()/start_recording() for pictures")
+        return cid
 
     def reset(self, seed: int = 0) -> None:
         """Rebuild the scene at the initial posture, settle, tare the sensor; time_s = 0.
         `seed` drives the sensor noise only (the physics is deterministic)."""
         c = self.config
+        c.validate()          # the config may have been edited since (e.g. q_init)
         self._seed = int(seed)
         self.cid = cid = self._connect()
         p.setGravity(0, 0, -9.81, physicsClientId=cid)
@@ -197,6 +214,7 @@ class SnapWorld:
         # robot (visual only) and kinematic state
         self.q = np.asarray(c.q_init, dtype=float).copy()
         self._check_q(self.q, "q_init")
+
         self.robot: int | None = None      # loaded only while rendering (see _load_robot_body)
         # hand chain at RARM_LINK5
         l5 = self._fk_l5(self.q)

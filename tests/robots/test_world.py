@@ -127,6 +127,10 @@ def test_bad_world_parameters():
         SnapWorld(robot="ur5")
     with pytest.raises(ValueError, match="damping_ratio"):
         SnapWorld(CoverTrayParams(hook=HookProfile(damping_ratio=2.0)))
+    q = np.array(WorldConfig().q_init)
+    q[5] = 1.0                                              # RARM_JOINT2 upper limit is 0
+    with pytest.raises(ValueError, match="q_init: RARM_JOINT2"):
+        SnapWorld(config=WorldConfig(q_init=q))
 
 
 def test_pictures(world, tmp_path):
