@@ -480,6 +480,27 @@ def _fma_many(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     return r
 
 
+try:  # NumPy's QR gufuncs without the Python wrapper (same LAPACK calls, same bits)
+    from numpy.linalg import _umath_linalg as _np_linalg_ufuncs
+
+    _QR_RAW = _np_linalg_ufuncs.qr_r_raw
+    _QR_Q = _np_linalg_ufuncs.qr_reduced
+except (ImportError, AttributeError):  # pragma: no cover - other NumPy versions
+    _QR_RAW = _QR_Q = None
+
+
+def _stacked_qr(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reduced QR of a (B, m, 2) stack; the returned R holds R in its upper triangle (``v`` is
+    overwritten when the gufuncs are used directly)."""
+    if _QR_RAW is not None:
+        try:
+            tau = _QR_RAW(v, signature="d->d")
+            return _QR_Q(v, tau, signature="dd->d"), v
+        except (TypeError, ValueError):  # pragma: no cover - changed private API
+            pass
+    return np.linalg.qr(v)
+
+
 def _polyfit_windows(t: np.ndarray, y2: np.ndarray, axes: np.ndarray, starts: np.ndarray,
                      ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`polyfit_octave` of many windows ``[starts, ends]`` of rows ``axes`` of ``y2``,
@@ -510,10 +531,10 @@ def _polyfit_windows(t: np.ndarray, y2: np.ndarray, axes: np.ndarray, starts: np
         if sw.any():
             v[sw] = v[sw][:, :, ::-1]
             swap[sel[sw]] = True
-        q, r = np.linalg.qr(v)
+        q, r = _stacked_qr(v)
         yw = y2[axes[sel][:, None], idx]
         qty[sel] = np.matmul(np.ascontiguousarray(np.swapaxes(q, 1, 2)), yw[:, :, None])[:, :, 0]
-        r_all[sel] = r
+        r_all[sel] = r[:, :2, :]
         near = np.abs(norm_t - root_m) <= 1e-12 * root_m
         if near.any():
             scalar.extend(sel[near].tolist())
