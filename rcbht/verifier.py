@@ -357,6 +357,15 @@ def _oof_scores(cand, X, y, splits, seed) -> np.ndarray | None:
     return oof
 
 
+def _best_cut(p: np.ndarray, y: np.ndarray, prior: float) -> float:
+    """The cut maximising out-of-fold balanced accuracy; among ties, the one nearest the
+    training success rate (midpoints between sorted probabilities)."""
+    q = np.unique(np.concatenate([[0.0, 1.0], p]))
+    cands = np.concatenate([[prior], 0.5 * (q[1:] + q[:-1])])
+    scores = [(_balanced_accuracy((p >= c).astype(int), y), -abs(c - prior)) for c in cands]
+    return float(cands[max(range(len(cands)), key=lambda i: scores[i])])
+
+
 def _brier(p: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean((p - y) ** 2))
 
@@ -381,7 +390,8 @@ class SnapVerifier:
     use_state_features: False drops the state-file feature group (leak control).
     threshold: success iff calibrated P(success) >= threshold; "prior" (default) uses the
         training set's success rate, the cut that maximises balanced accuracy for calibrated
-        probabilities (the classes are unbalanced: 54/13 in real_hiro).
+        probabilities (the classes are unbalanced: 54/13 in real_hiro); "cv" the cut that
+        maximises the out-of-fold balanced accuracy of the inner CV (measured: no better).
     random_state: seed of the folds and of the trees' subsampling.
     profile: taxonomy profile of `rcbht.taxonomy.analyze` (default rcbht-2016).
     prcbht_profile: None (default), or a pRCBHT profile whose per-state beliefs and SVL
@@ -513,8 +523,8 @@ class SnapVerifier:
         X = np.asarray(prefix[4], float)[:, cols]
         splits = _cv_splits(y, g, self.inner_folds, self.random_state)
         if isinstance(self.threshold, str):
-            if self.threshold != "prior":
-                raise ValueError(f"threshold {self.threshold!r}: a number or 'prior'")
+            if self.threshold not in ("prior", "cv"):
+                raise ValueError(f"threshold {self.threshold!r}: a number, 'prior' or 'cv'")
             cut = float(np.mean(y))
         else:
             cut = float(self.threshold)
@@ -534,11 +544,13 @@ class SnapVerifier:
             report.append(entry)
             key = (entry["brier"], -entry["balanced_accuracy"])
             if best is None or key < best[0]:
-                best = (key, cand, calib)
+                best = (key, cand, calib, p)
         if best is None:  # too few trials for cross-validation: first candidate, no calibration
             cand, calib = cands[0], (1.0, 0.0)
         else:
-            _, cand, calib = best
+            _, cand, calib, p_best = best
+            if self.threshold == "cv":
+                self.threshold_ = _best_cut(p_best, y, cut)
         self.selection_ = report
         self.candidate_ = cand.label
         self.scorer_ = _fit_scorer(cand, X, y, self.random_state)
