@@ -214,8 +214,17 @@ class QPResolver:
             note = f"{note}; " if note else ""
             note += f"{self.solver}: {status}; solved by the box active-set fallback"
         strict = _lexicographic_on_active_set(command.levels, dq_cmd, lo, hi, x)
-        if strict is not None:
+        if strict is dq_cmd:
             x = strict
+        else:
+            # bounds are active: make the weighted optimum exact (an iterative solver's x is
+            # only eps-accurate), then keep the strict-priority point if it serves the dominant
+            # level as well
+            exact = _box_active_set(P, c, lo, hi)
+            if exact is not None:
+                x = exact
+            if strict is not None and _lex_not_worse(command.levels, strict, x):
+                x = strict
         dq = np.minimum(np.maximum(x, lo), hi)  # solver tolerance must never cross a limit
         return self._ok(q, command, dq, note, solved=True)
 
@@ -341,6 +350,19 @@ def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-5):
         i = int(np.argmax(excess))
         at_lo[i], at_hi[i] = bool(below[i]), bool(above[i])
     return None
+
+
+def _lex_not_worse(levels, z, x, rtol=1e-4):
+    """Whether the strict solution z serves the dominant level no worse than x does (to
+    `rtol`: x may be an iterative solver's answer, a little off its bounds). Only the first
+    level decides: z is exact in priority order on its active set, x only weighted."""
+    for A, b in levels:
+        if A.shape[0] == 0:
+            continue
+        rz = float(np.linalg.norm(A @ z - b))
+        rx = float(np.linalg.norm(A @ x - b))
+        return rz <= rx + rtol * (1.0 + rx)
+    return True
 
 
 def _solve_levels_on_free(levels, dq_cmd, lo, hi, at_lo, at_hi):
