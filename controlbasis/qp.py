@@ -3,13 +3,18 @@
     minimise   sum_k w_k ||A_k dq - b_k||^2 + w_reg ||dq - dq_cmd||^2
     subject to max(-v_max, (q_min - q)/dt) <= dq <= min(v_max, (q_max - q)/dt)
 
-The levels (A_k, b_k) come from the command, most important first, with weights
-w_k = level_ratio^k, so that when a limit binds the dominant task keeps priority and the
-subordinate gives way; when no limit binds the unconstrained optimum is dq_cmd itself. The
-osqp problem is set up once and updated in place (warm-started) every cycle; daqp is called
-directly; any other qpsolvers solver is called through `qpsolvers.solve_qp`. A step never
-raises: failures come back as a `StepResult` with `ok=False`, a `status` and a `reason`,
-and a zero command (hold position).
+The levels (A_k, b_k) come from the command, most important first (the dominant's task
+rows, then each subordinate's), weighted w_k = level_ratio^k. When no limit binds, the
+optimum is dq_cmd itself (every level is exact there) and is returned exactly. When a limit
+binds, the solver's active set is refined: the weighted optimum is made exact (active-set
+method on the box), and the strict-priority point (levels solved in order, each in the
+nullspace of the ones before, on the joints left free) replaces it whenever it serves the
+dominant level at least as well, so the dominant task keeps priority and the subordinate
+gives way. The osqp problem is set up once and updated in place (warm-started) every cycle;
+daqp is called directly; any other qpsolvers solver through `qpsolvers.solve_qp`. A step
+never raises for run-time trouble: a solver failure is first recovered by the exact
+box active-set method, else comes back as a `StepResult` with `ok=False`, a `status`, a
+`reason`, and a zero command (hold position).
 """
 
 from __future__ import annotations
