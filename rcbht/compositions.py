@@ -191,7 +191,8 @@ def _is_zero(row: list[float]) -> bool:
 def _delete_empty(rows: list[list[float]]) -> list[list[float]]:
     if len(rows) <= 1:
         return rows
-    return [r for r in rows if not _is_zero(r)]
+    # the class, never 0 in a real row, short-circuits the all-zero test
+    return [r for r in rows if r[CLS] or any(r)]
 
 
 def _mmax(a: float, b: float) -> float:

@@ -634,7 +634,9 @@ def _div(a: float, b: float) -> float:
 def _delete_empty(rows: list[list[float]]) -> list[list[float]]:
     if len(rows) <= 1:
         return rows
-    return [r for r in rows if any(r)]  # any(): a float is truthy iff != 0 (NaN too)
+    # a row is kept unless all its values are 0 (any(): a float is truthy iff != 0, NaN too);
+    # the label, never 0 in a real row, short-circuits the test
+    return [r for r in rows if r[_LABEL] or any(r)]
 
 
 def _merge_primitives(rows: list[list[float]], i: int, k: int, params: PrimitiveParams) -> None:
