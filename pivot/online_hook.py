@@ -1,0 +1,147 @@
+"""The online pRCBHT verifier attached to a running trial (issue 8).
+
+:class:`OnlineHook` is a ``run_trial`` observer: every control period it feeds the logged
+world-frame wrench (rounded as ``R_Torques.dat`` prints it, so that the final verdict equals
+``rcbht verify`` on the written folder) and the automaton state to an
+:class:`rcbht.online.OnlineVerifier`, keeps the running verdict per sample and optionally prints
+it when it changes. :meth:`OnlineHook.write` adds ``R_Verdict.dat`` to the trial folder.
+
+:class:`VerifierSaysFailed` is an automaton predicate, "the verifier says <state> failed", e.g.
+as a guard that aborts the trial as soon as the Snap stage is judged failed:
+
+>>> hook = OnlineHook()                                                  # doctest: +SKIP
+>>> guard = Guard(VerifierSaysFailed(hook, "Snap"), "verifier: Snap failed")  # doctest: +SKIP
+>>> run_trial(config, observers=[hook], guards=[guard])                  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from pivot.predicates import Predicate, Signals
+from rcbht.online import AUTOMATON_STATES, OnlineVerdict, OnlineVerifier, SampleError
+from rcbht.state_llbs import STATES
+
+VERDICT_FILE = "R_Verdict.dat"
+VERDICT_COLUMNS = ("t", "code", "state", "level", "B_Rotation", "B_Snap", "B_Mating")
+"""``R_Verdict.dat`` columns: time [s]; code 1 = success so far, 0 = failing, -1 = sample
+rejected by the verifier; state index (0 Approach, 1 Rotation, 2 Snap, 3 Mating: the failing
+state when failing, else the automaton state); SVL level of the completed states; the latest
+HLB belief of each state (nan before the state has a filter sample)."""
+_CODES = {"success_so_far": 1, "success": 1, "failing": 0, "failure": 0}
+
+
+@dataclass
+class VerdictChange:
+    t_s: float
+    status: str
+    state: str
+
+
+@dataclass
+class OnlineHook:
+    """``run_trial`` observer running the online verifier (see the module docstring).
+
+    ``model``: a fitted :class:`rcbht.prcbht.PRCBHT` (default: the bundled one).
+    ``stream``: where verdict changes are printed (None: silent).
+    """
+
+    model: object = None
+    period_s: float = 0.005
+    stream: TextIO | None = None
+    rows: list[tuple[float, ...]] = field(default_factory=list, init=False)
+    changes: list[VerdictChange] = field(default_factory=list, init=False)
+    rejected: list[str] = field(default_factory=list, init=False)
+    final: dict | None = field(default=None, init=False)
+
+    def __post_init__(self) -> None:
+        if self.model is None:
+            from rcbht.prcbht import load_bundled
+
+            self.model = load_bundled()
+        # gaps cannot come from the loop (one call per period); flag rather than stop
+        self.verifier = OnlineVerifier(self.model, period_s=self.period_s, on_gap="flag")
+
+    @property
+    def verdict(self) -> OnlineVerdict:
+        return self.verifier.verdict
+
+    def __call__(self, signals: Signals, state_name: str) -> None:
+        t = float(f"{signals.t:g}")  # as the log prints it
+        wrench = [float(f"{v:g}") for v in np.asarray(signals.wrench_W, float)]
+        try:
+            v = self.verifier.update(t, wrench, state=state_name)
+        except SampleError as exc:  # a bad sample is reported, never absorbed
+            self.rejected.append(str(exc))
+            self.rows.append((t, -1.0, float(_state_index(self.verifier.state)), math.nan,
+                              math.nan, math.nan, math.nan))
+            return
+        self._record(v)
+
+    def _record(self, v: OnlineVerdict) -> None:
+        hlb = self.verifier.hlb_belief
+        self.rows.append((v.t_s, float(_CODES[v.status]), float(_state_index(v.state)),
+                          v.level, *(math.nan if hlb[s] is None else hlb[s] for s in STATES)))
+        last = self.changes[-1] if self.changes else None
+        if last is None or (last.status, last.state) != (v.status, v.state):
+            self.changes.append(VerdictChange(v.t_s, v.status, v.state))
+            if self.stream is not None:
+                print(f"  [online pRCBHT] t = {v.t_s:7.3f} s  {v.status:<15} {v.state}",
+                      file=self.stream, flush=True)
+
+    def finish(self) -> dict:
+        """Judge the complete log (equal to the batch verdict of the written folder)."""
+        if self.final is None:
+            self.final = self.verifier.finalize()
+            if self.rows and self.rows[-1][0] == self.verifier.t_s:
+                self.rows.pop()  # the last sample's row carries the final verdict instead
+            self._record(self.verifier.verdict)
+        return self.final
+
+    def first_failing(self) -> VerdictChange | None:
+        """The first 'failing'/'failure' verdict, if any."""
+        return next((c for c in self.changes if c.status in ("failing", "failure")), None)
+
+    def write(self, folder: str | os.PathLike) -> Path:
+        """Write ``R_Verdict.dat`` into ``folder`` (temporary file, then rename)."""
+        folder = Path(folder)
+        path = folder / VERDICT_FILE
+        lines = ["# " + " ".join(VERDICT_COLUMNS) + "\n"]
+        lines += ["\t".join(f"{x:g}" for x in row) + "\n" for row in self.rows]
+        fd, tmp = tempfile.mkstemp(prefix=f".{VERDICT_FILE}.", dir=folder)
+        try:
+            with os.fdopen(fd, "w", encoding="ascii") as fh:
+                fh.writelines(lines)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+
+def _state_index(name: str) -> int:
+    return AUTOMATON_STATES.index(name) if name in AUTOMATON_STATES else -1
+
+
+@dataclass(frozen=True, repr=False)
+class VerifierSaysFailed(Predicate):
+    """True once the online verifier's running verdict says ``state`` failed (any state when
+    ``state`` is None). It sees the verdict of the previous control cycle (observers run after
+    the transitions)."""
+
+    hook: OnlineHook
+    state: str | None = "Snap"
+
+    def __call__(self, s: Signals) -> bool:
+        v = self.hook.verdict
+        return v.failing and (self.state is None or v.state == self.state)
+
+    def describe(self) -> str:
+        return f"verifier says {self.state or 'a state'} failed"
