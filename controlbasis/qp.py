@@ -90,6 +90,8 @@ class QPResolver:
     skip_feasible: return dq_cmd without solving when it already satisfies every bound
         (it is then the exact optimum); the benchmark turns this off.
     eps: solver tolerance (osqp eps_abs/eps_rel).
+    persistent: False sends osqp/daqp through qpsolvers' one-shot `solve_qp` too (rebuilt
+        every step, as other solvers are): for comparison and debugging.
     fallback: when the solver fails (e.g. osqp's iteration limit on an ill-conditioned
         priority weighting), solve the box-constrained QP exactly by an active-set method in
         numpy instead; the result says so in `reason`.
@@ -106,6 +108,7 @@ class QPResolver:
         skip_feasible: bool = True,
         eps: float = 1e-6,
         fallback: bool = True,
+        persistent: bool = True,
     ):
         if not dt > 0:
             raise ValueError(f"dt: must be > 0 s, got {dt}")
@@ -123,6 +126,7 @@ class QPResolver:
         self.skip_feasible = skip_feasible
         self.eps = float(eps)
         self.fallback = fallback
+        self.persistent = persistent
         n = effector.size
         self._n = n
         # CSC order of a dense upper triangle: column by column, rows 0..j
@@ -260,9 +264,9 @@ class QPResolver:
     def _solve_qp(self, P, c, lo, hi):
         lo_s = np.maximum(lo, -_BIG)  # solvers want finite bounds
         hi_s = np.minimum(hi, _BIG)
-        if self.solver == "osqp":
+        if self.solver == "osqp" and self.persistent:
             return self._solve_osqp(P, c, lo_s, hi_s)
-        if self.solver == "daqp":
+        if self.solver == "daqp" and self.persistent:
             import daqp
 
             # sense 0: every bound is a plain inequality (daqp leaves the array unchanged)
@@ -270,7 +274,9 @@ class QPResolver:
             if flag < 1:
                 return None, f"daqp exit flag {flag}"
             return np.asarray(x), "solved"
-        x = qpsolvers.solve_qp(P, c, lb=lo_s, ub=hi_s, solver=self.solver)
+        kwargs = {"verbose": False, "eps_abs": self.eps, "eps_rel": self.eps} if (
+            self.solver == "osqp") else {}
+        x = qpsolvers.solve_qp(P, c, lb=lo_s, ub=hi_s, solver=self.solver, **kwargs)
         return (None, "no solution") if x is None else (np.asarray(x), "solved")
 
     def _solve_osqp(self, P, c, lo, hi):

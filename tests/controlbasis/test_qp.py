@@ -9,6 +9,8 @@ import qpsolvers
 from controlbasis import QPResolver, pose_controller, posture_controller, subject_to
 from controlbasis.qp import _box_active_set
 
+from .conftest import SOLVERS
+
 
 def _kkt_ok(P, c, lo, hi, x, tol=1e-8):
     g = P @ x + c
@@ -75,3 +77,21 @@ def test_osqp_problem_is_built_once_and_agrees_with_daqp(panda):
             built = qp_o._osqp
         assert qp_o._osqp is built  # persistent problem, updated in place
         q = r_o.q_next
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_one_shot_qpsolvers_path_matches_the_persistent_one(panda, solver):
+    eff = panda.effector
+    q = panda.home.copy()
+    q[0] = eff.position_upper[0] - 1e-4
+    panda.model.update(q)
+    target = panda.model.frame_pose(panda.tip)
+    target.translation = target.translation + np.array([0.0, -0.03, -0.03])
+    q_ref = eff.positions(q)
+    q_ref[0] += 1.0
+    compound = subject_to(posture_controller(eff, q_ref, gain=5.0),
+                          pose_controller(eff, panda.tip, target, gain=5.0), mode="task")
+    a = QPResolver(eff, solver=solver).step(compound, q)
+    b = QPResolver(eff, solver=solver, persistent=False).step(compound, q)
+    assert a.ok and b.ok and a.solved and b.solved
+    assert np.allclose(a.dq, b.dq, atol=1e-9)
