@@ -101,6 +101,10 @@ class WorldConfig:
     q_init: Sequence[float] = field(default_factory=lambda: hiro.Q_INIT.copy())
     render_size: tuple[int, int] = (480, 360)
     contact_breaking_threshold_m: float | None = None   # PyBullet default 0.02 m
+    # PGS stops when the residual is below this; 1e-6 instead of PyBullet's 1e-7 is 15 %
+    # faster with the same signature (measured: peak 43.635 vs 43.637 N, crest drop equal
+    # to 4 digits); 1e-5 lowers the crest drop by 6 %
+    solver_residual_threshold: float | None = 1e-6
     table_collision: bool = True
 
     def validate(self) -> None:
@@ -195,6 +199,9 @@ class SnapWorld:
         p.setGravity(0, 0, -9.81, physicsClientId=cid)
         p.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSolverIterations=c.solver_iterations,
                                     deterministicOverlappingPairs=1, physicsClientId=cid)
+        if c.solver_residual_threshold is not None:
+            p.setPhysicsEngineParameter(solverResidualThreshold=c.solver_residual_threshold,
+                                        physicsClientId=cid)
         if c.contact_breaking_threshold_m is not None:
             p.setPhysicsEngineParameter(contactBreakingThreshold=c.contact_breaking_threshold_m,
                                         physicsClientId=cid)
