@@ -514,7 +514,13 @@ class SnapVerifier:
         if len(np.unique(y)) < 2:
             raise ValueError("training needs both successes and failures "
                              f"(got only {'successes' if y[0] else 'failures'})")
-        with _single_thread():
+        import sklearn
+
+        # inputs are validated once here (finite, 2-D); skip sklearn's per-call re-validation
+        if not all(np.isfinite(np.asarray(prefix[n], float)).all() for n in prefix):
+            raise ValueError("features contain NaN or infinite values")
+        with _single_thread(), sklearn.config_context(assume_finite=True,
+                                                      skip_parameter_validation=True):
             return self._fit_features(prefix, y, groups)
 
     def _fit_features(self, prefix, y, groups):
