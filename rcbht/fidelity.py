@@ -224,9 +224,9 @@ def segments_identical(ours: np.ndarray, ref: np.ndarray) -> str | None:
     labels, values within 1e-5), else what differs."""
     if ours.shape != ref.shape:
         return f"{len(ours)} segments vs {len(ref)}"
-    if not np.allclose(ours[:, 3:5], ref[:, 3:5], rtol=0, atol=STAGE_TOL):
-        k = int(np.flatnonzero(~np.isclose(ours[:, 3:5], ref[:, 3:5], atol=STAGE_TOL)
-                               .any(axis=1))[0])
+    same_bounds = np.isclose(ours[:, 3:5], ref[:, 3:5], rtol=0, atol=STAGE_TOL).all(axis=1)
+    if not same_bounds.all():
+        k = int(np.flatnonzero(~same_bounds)[0])
         return f"boundary of segment {k + 1}: {ours[k, 3:5]} vs {ref[k, 3:5]}"
     if not np.array_equal(ours[:, 6], ref[:, 6]):
         k = int(np.flatnonzero(ours[:, 6] != ref[:, 6])[0])

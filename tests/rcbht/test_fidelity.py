@@ -45,6 +45,9 @@ def test_segments_identical_names_the_difference():
     b[1, 6] = 2
     assert "label of segment 2" in segments_identical(a, b)
     assert "1 segments vs 2" in segments_identical(a[:1], a)
+    b = a.copy()
+    b[0, 4] = b[1, 3] = 0.1 + 5e-9  # a boundary off by more than the 1e-9 stage tolerance
+    assert "boundary of segment 1" in segments_identical(a, b)
 
 
 def test_parse_blocks():
