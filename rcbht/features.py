@@ -334,8 +334,8 @@ def axis_window_features(
     sel = _in_window(ls, le, lo, hi)
     lab = llbs[sel, _L_LBL].astype(int)
     ov = _overlap(ls[sel], le[sel], lo, hi)
-    for code in range(1, 7):
-        out.append(float(ov[lab == code].sum() / length) if length > 0 else 0.0)
+    shares = np.bincount(np.clip(lab, 0, 9), weights=ov, minlength=10)[1:7]
+    out += (shares / length).tolist() if length > 0 else [0.0] * 6
     changes = lab[1:] != lab[:-1] if lab.size > 1 else np.zeros(0, dtype=bool)
     out.append(float(lab.size))
     out.append(float(changes.sum()))
