@@ -223,6 +223,8 @@ class SnapWorld:
         self._check_q(self.q, "q_init")
 
         self.robot: int | None = None      # loaded only while rendering (see _load_robot_body)
+        if c.gui:
+            self._load_robot_body()
         # hand chain at RARM_LINK5
         l5 = self._fk_l5(self.q)
         self.hand = p.loadURDF(str(self.files.male_urdf), list(l5.p), list(l5.quat()),
@@ -375,7 +377,7 @@ class SnapWorld:
                                    physicsClientId=cid)
 
     def _unload_robot_body(self) -> None:
-        if self.robot is not None:
+        if self.robot is not None and not self.config.gui:   # the GUI shows it all the time
             p.removeBody(self.robot, physicsClientId=self.cid)
             self.robot = None
 
@@ -501,6 +503,8 @@ class SnapWorld:
         self.time_s += self.control_period_s
         self.steps += 1
         self._gt = None
+        if self.config.gui:
+            self._load_robot_body()
         if self._recorder is not None and self._recorder.due(self):
             self._load_robot_body()
             self._recorder.capture(self)
@@ -539,7 +543,8 @@ class SnapWorld:
         return Pose(self._l5.R.copy(), self._l5.p.copy())
 
     def tcp_pose_world(self) -> Pose:
-        """Pose of the TCP (r_tool) in W."""
+        """Pose of the TCP (r_tool) in W from the kinematic arm (the commanded joints; the
+        wrist compliance is not included: see `part_pose_world` for the simulated part)."""
         return self.frame_pose_world(hiro.R_TOOL_FRAME)
 
     def ground_truth(self) -> AssemblyState:
