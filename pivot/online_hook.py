@@ -145,3 +145,64 @@ class VerifierSaysFailed(Predicate):
 
     def describe(self) -> str:
         return f"verifier says {self.state or 'a state'} failed"
+
+
+def plot_verdict(folder: str | os.PathLike, out_png: str | os.PathLike,
+                 title: str | None = None) -> Path:
+    """Wrench, HLB beliefs and the running verdict of a trial run with ``--online``
+    (``R_Torques.dat``, ``R_State.dat``, ``R_Verdict.dat``) as one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    w = np.loadtxt(folder / "R_Torques.dat")
+    v = np.loadtxt(folder / VERDICT_FILE, comments="#")
+    states = [float(x) for x in (folder / "R_State.dat").read_text().split()]
+    t_end = float(w[-1, 0])
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, sharex=True, figsize=(9, 7),
+                                        gridspec_kw={"height_ratios": [3, 2, 1]})
+    for j, name in enumerate(("Fx", "Fy", "Fz")):
+        ax1.plot(w[:, 0], w[:, 1 + j], lw=0.8, label=f"{name} [N]")
+    ax1.plot(w[:, 0], 10 * w[:, 5], lw=0.8, label="My x10 [N m]")
+    ax1.set_ylabel("wrench (W)")
+    ax1.legend(loc="upper left", fontsize=8, ncol=4)
+    for k, s in enumerate(STATES):
+        b = v[:, 4 + k]
+        ax2.plot(v[:, 0], b, lw=1.2, label=f"B {s}")
+    ax2.set_ylim(-0.02, 1.05)
+    ax2.set_ylabel("HLB belief")
+    ax2.legend(loc="upper left", fontsize=8)
+    ax3.step(v[:, 0], v[:, 1], where="post", color="k", lw=1.2)
+    ax3.set_yticks([-1, 0, 1], ["rejected", "failing", "ok so far"])
+    ax3.set_xlabel("t [s]")
+    failing = np.flatnonzero(v[:, 1] == 0)
+    for ax in (ax1, ax2, ax3):
+        for t0 in states[1:4]:
+            ax.axvline(t0, color="0.6", lw=0.8, ls=":")
+        if failing.size:
+            ax.axvline(v[failing[0], 0], color="r", lw=1.0)
+        ax.axvline(t_end, color="k", lw=0.8, ls="--")
+    if failing.size:
+        lead = t_end - v[failing[0], 0]
+        ax3.annotate(f"first 'failing' at {v[failing[0], 0]:.3f} s: {lead:.2f} s before the end",
+                     (v[failing[0], 0], 0.0), xytext=(5, 8), textcoords="offset points",
+                     color="r", fontsize=8)
+    names = ["Rotation", "Snap", "Mating"]
+    for name, t0 in zip(names, states[1:4], strict=False):
+        ax1.annotate(name, (t0, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
+                     textcoords="offset points", fontsize=8, color="0.4")
+    ax1.set_title(title or f"{folder.name}: online pRCBHT verdict")
+    fig.tight_layout()
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, out)
+    finally:
+        plt.close(fig)
+        Path(tmp).unlink(missing_ok=True)
+    return out
