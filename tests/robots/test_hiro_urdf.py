@@ -108,3 +108,22 @@ def test_loads_through_controlbasis_robot_model():
     rm.update(rm.configuration(dict(zip(hiro.RARM_JOINT_NAMES, hiro.Q_INIT[3:9], strict=True))))
     assert np.allclose(rm.frame_position(hiro.R_TOOL_FRAME), (0.31901, -0.17358, 0.05624),
                        atol=1e-5)
+
+
+@pytest.mark.parametrize("tilt_deg, q_expected", [
+    (0.0, (0.0349, 0.0247, -1.9353, 0.2776, 0.3368, 0.0578)),
+    (11.9, (0.0589, -0.0851, -1.9143, 0.3037, 0.6355, 0.0694)),
+    (22.5, (0.0735, -0.1938, -1.8521, 0.3316, 0.8682, 0.0857)),
+])
+def test_tilted_approach_is_reachable_at_the_tray(tilt_deg, q_expected):
+    """hiro.md 7.4: the TCP on the pivot point F + (23.64, -1.70, 0.35) mm with the part
+    tilted (far edge down) is reachable with the right arm, chest fixed, as tabulated."""
+    from robots.kinematics import HiroKinematics
+    from robots.transforms import Pose, rot_y
+    kin = HiroKinematics()
+    target = Pose(rot_y(-np.pi / 2 + np.radians(tilt_deg)),
+                  np.asarray(hiro.FEMALE_FRAME_IN_WAIST) + np.array([0.02364, -0.00170, 0.00035]))
+    q = kin.ik(hiro.R_TOOL_FRAME, target, hiro.Q_INIT)
+    assert np.allclose(q[3:9], q_expected, atol=2e-3)
+    lo, hi, _ = hiro.joint_limits()
+    assert np.all(q > lo + np.radians(30)) and np.all(q < hi - np.radians(30))
