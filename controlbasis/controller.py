@@ -105,9 +105,9 @@ class ControlCommand:
             J, gram = self._gram
             if not isinstance(gram, tuple):  # first use: factorise J J^T (undamped)
                 L, info = lapack.dpotrf(gram, lower=1)
-                d = L.diagonal()
+                d = L.diagonal().tolist()
                 # well conditioned: Cholesky is exact to ~cond * eps; otherwise use the SVD
-                ok = info == 0 and d.min() > 1e-3 * d.max()
+                ok = info == 0 and min(d) > 1e-3 * max(d)
                 gram = (L,) if ok else None
                 self._gram = None if gram is None else (J, gram)
             if gram is not None:

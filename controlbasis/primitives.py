@@ -46,7 +46,7 @@ def pose_controller(
     """Drive `frame` to `target` (pinocchio.SE3 or 4x4, in `reference_frame`, default world).
 
     Damped pseudo-inverse mapping; error = [p - p_ref (m, world); log3(R_ref^T R) (rad)],
-    decaying at `gain` 1/s (20/s: ~0.25 s time constant).
+    decaying at `gain` 1/s (20/s: a 0.05 s time constant, velocity limits permitting).
     """
     return Controller(
         PosePotential(stiffness), FrameSensor(effector.model, frame), effector, target, gain,
