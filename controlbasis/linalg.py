@@ -7,7 +7,19 @@ import math
 import numpy as np
 from scipy.linalg import lapack
 
-__all__ = ["svd_thin", "row_basis", "all_finite"]
+__all__ = ["svd_thin", "row_basis", "all_finite", "identity"]
+
+_IDENTITIES: dict[int, np.ndarray] = {}
+
+
+def identity(n: int) -> np.ndarray:
+    """A shared read-only n x n identity (lets the QP recognise identity task rows)."""
+    eye = _IDENTITIES.get(n)
+    if eye is None:
+        eye = np.eye(n)
+        eye.flags.writeable = False
+        _IDENTITIES[n] = eye
+    return eye
 
 
 def svd_thin(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from controlbasis.effector import Effector
-from controlbasis.linalg import all_finite
+from controlbasis.linalg import all_finite, identity
 from controlbasis.sensors import FrameSensor, JointPositionSensor, WrenchSensor
 from controlbasis.validation import as_finite_vector, as_rotation, as_vector
 
@@ -257,8 +257,12 @@ class _JointSpace(Potential):
         self.dimension = effector.size
         self.effector = effector
         Potential.__init__(self, self._stiffness_arg)
-        self._selection = np.zeros((effector.size, effector.model.nv))
-        self._selection[np.arange(effector.size), effector.v_indices] = 1.0
+        nv = effector.model.nv
+        if np.array_equal(effector.v_indices, np.arange(nv)):
+            self._selection = identity(nv)
+        else:
+            self._selection = np.zeros((effector.size, nv))
+            self._selection[np.arange(effector.size), effector.v_indices] = 1.0
 
     def measure(self, sensor: JointPositionSensor):
         return sensor.positions()

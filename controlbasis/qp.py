@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from controlbasis.composition import Compound
 from controlbasis.controller import ControlCommand, Controller, State
 from controlbasis.effector import Effector
-from controlbasis.linalg import all_finite, svd_thin
+from controlbasis.linalg import all_finite, identity, svd_thin
 from controlbasis.validation import as_vector
 
 __all__ = ["QPResolver", "StepResult", "StepStatus"]
@@ -242,8 +242,15 @@ class QPResolver:
         w = 1.0
         P = None
         c = None
+        eye = identity(self._n)
         for A, b in command.levels:
-            if A.shape[0]:
+            if A is eye:  # joint-space rows (posture, limits): A^T A = I
+                if P is None:
+                    P, c = eye * w, -w * b
+                else:
+                    P.flat[:: self._n + 1] += w
+                    c -= w * b
+            elif A.shape[0]:
                 wAt = w * A.T
                 if P is None:
                     P, c = wAt @ A, -(wAt @ b)
