@@ -119,6 +119,7 @@ class OnlineHook:
         try:
             with os.fdopen(fd, "w", encoding="ascii") as fh:
                 fh.writelines(lines)
+            os.chmod(tmp, 0o644)  # as the other log files (mkstemp makes it private)
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -201,8 +202,63 @@ def plot_verdict(folder: str | os.PathLike, out_png: str | os.PathLike,
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=110)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, out)
     finally:
         plt.close(fig)
         Path(tmp).unlink(missing_ok=True)
     return out
+
+
+@dataclass(frozen=True)
+class EarlyDetection:
+    """Early-detection figures of the online verifier over labelled trial folders.
+
+    ``lead_times_s``: per failed trial (simulator ground truth) that the verifier flagged,
+    trial end minus the first 'failing'/'failure' verdict; ``median_lead_s`` their median;
+    ``n_failed``/``n_flagged``: failed trials and how many were flagged at all;
+    ``false_alarm_rate``: fraction of successful trials with any 'failing' verdict while
+    streaming (retracted or not); ``n_success``; ``per_trial``: the raw rows.
+    """
+
+    n_failed: int
+    n_flagged: int
+    lead_times_s: list[float]
+    median_lead_s: float | None
+    n_success: int
+    n_false_alarm: int
+    false_alarm_rate: float | None
+    per_trial: list[dict]
+
+
+def early_detection(folders, model=None) -> EarlyDetection:
+    """Replay each trial folder (with a ``trial.json`` holding ``outcome``) through the online
+    verifier and measure early detection (see :class:`EarlyDetection`)."""
+    import json
+
+    from rcbht.online import replay
+    from rcbht.trial import read_trial
+
+    if model is None:
+        from rcbht.prcbht import load_bundled
+
+        model = load_bundled()
+    rows = []
+    for d in folders:
+        d = Path(d)
+        outcome = json.loads((d / "trial.json").read_text()).get("outcome")
+        res = replay(read_trial(d), model)
+        t_end = float(res.verifier.t_s)
+        first = next((v for v in res.timeline if v.failing), None)
+        rows.append({"trial": d.name, "outcome": outcome, "verdict": res.final["verdict"],
+                     "t_end_s": t_end,
+                     "first_failing_s": None if first is None else first.t_s,
+                     "streaming_failing": any(v.status == "failing" for v in res.timeline)})
+    failed = [r for r in rows if r["outcome"] == "failure"]
+    leads = [r["t_end_s"] - r["first_failing_s"] for r in failed
+             if r["first_failing_s"] is not None]
+    succ = [r for r in rows if r["outcome"] == "success"]
+    alarms = sum(r["streaming_failing"] for r in succ)
+    return EarlyDetection(len(failed), len(leads), leads,
+                          float(np.median(leads)) if leads else None, len(succ), alarms,
+                          alarms / len(succ) if succ else None, rows)
