@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from controlbasis.effector import Effector
+from controlbasis.model import RobotModel
 from controlbasis.qp import QPResolver
 from controlbasis.sensors import FrameSensor, WrenchSensor
 from pivot.automaton import Automaton, Guard
@@ -231,12 +233,25 @@ def _failed_state(outcome: str, history: Sequence[tuple[str, float]]) -> str | N
     return entered[-1] if entered else "Approach"
 
 
+@dataclass(frozen=True)
+class RobotSetup:
+    """Another robot for the same templates: its model and effector, the joints of the
+    force (shoulder/elbow) and moment (wrist) primitives, and its start posture (rad)."""
+
+    model: RobotModel
+    arm: Effector
+    force_joints: Sequence[str]
+    moment_joints: Sequence[str]
+    initial_posture: Sequence[float]
+
+
 def run_trial(
     config: TrialConfig,
     *,
     observers: Sequence[Callable[[Signals, str], None]] = (),
     world: HiroSnapWorld | None = None,
     guards: Sequence[Guard] = (),
+    robot: RobotSetup | None = None,
 ) -> TrialResult:
     """Run one trial; never raises on simulation trouble (it aborts and records why).
 
@@ -244,15 +259,20 @@ def run_trial(
     state name (e.g. an online verifier); ``world`` lets a caller reuse a built world (it is
     reset with the config's seed); ``guards`` are extra safety guards of the automaton (e.g.
     :class:`pivot.online_hook.VerifierSaysFailed`: abort when the online verifier says a
-    state failed).
+    state failed); ``robot`` another robot for the same templates (default: HIRO's right
+    arm), with ``world`` a cell for it.
     """
     wall0 = _time.perf_counter()
     profile = config.resolved_profile()
     deviation = config.deviation
     dt = profile.control_period_s
 
-    model, arm = hiro_arm_model()
-    q_cmd = np.asarray(profile.initial_posture, float) + start_pose_noise(
+    if robot is None:
+        model, arm = hiro_arm_model()
+        robot = RobotSetup(model, arm, arm.joint_names[:3], arm.joint_names[3:],
+                           profile.initial_posture)
+    model, arm = robot.model, robot.arm
+    q_cmd = np.asarray(robot.initial_posture, float) + start_pose_noise(
         config.seed, arm.size, config.start_noise_rad
     )
     own_world = world is None
@@ -277,8 +297,8 @@ def run_trial(
         wrench=wsensor,
         tcp=tcp,
         sensor_frame=world.sensor_frame,
-        force_joints=arm.joint_names[:3],
-        moment_joints=arm.joint_names[3:],
+        force_joints=tuple(robot.force_joints),
+        moment_joints=tuple(robot.moment_joints),
         dt=dt,
     )
     model.update(q_cmd)
@@ -475,4 +495,4 @@ class FallDetector:
         return (past - value) / (self.rate_cycles * self.dt), peak
 
 
-__all__ = ["Faults", "TrialConfig", "TrialResult", "run_trial"]
+__all__ = ["Faults", "RobotSetup", "TrialConfig", "TrialResult", "run_trial"]
