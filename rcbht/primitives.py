@@ -69,11 +69,12 @@ class PrimitiveResult:
 def axis_domain(values: np.ndarray, params: PrimitiveParams) -> float:
     """The original's plot domain of one axis (spec §2.4): |TL| + |BL| from the k-th largest
     and k-th smallest samples with a relative margin."""
-    v = np.sort(np.asarray(values, dtype=np.float64))
+    v = np.asarray(values, dtype=np.float64).ravel()
     k = params.domain_rank
     if v.size < k:
         raise ValueError(f"axis domain needs at least {k} samples, got {v.size}")
-    lo, hi = float(v[k - 1]), float(v[-k])
+    part = np.partition(v, (k - 1, v.size - k))  # the k-th smallest and k-th largest samples
+    lo, hi = float(part[k - 1]), float(part[v.size - k])
     top = hi + params.domain_margin * hi
     bottom = lo - params.domain_margin * lo
     return abs(top) + abs(bottom)
