@@ -144,6 +144,14 @@ def bench_verifier(trials: list[Trial]) -> dict:
         model = SnapVerifier().fit([m for m, _ in train], [y for _, y in train])
         out["verifier_fit_s"] = round(time.perf_counter() - t0, 3)
         out["verifier_fit_cpu_s"] = round(time.process_time() - c0, 3)
+        # the same fit split in its two parts: features of every trial, then the models
+        probe = SnapVerifier()
+        c0 = time.process_time()
+        prefix = probe.prefix_features([m for m, _ in train])
+        out["verifier_fit_features_cpu_s"] = round(time.process_time() - c0, 3)
+        c0 = time.process_time()
+        probe.fit_features(prefix, [y for _, y in train])
+        out["verifier_fit_models_cpu_s"] = round(time.process_time() - c0, 3)
         out["verifier_fit_n"] = len(train)
         out["verifier_model"] = model.candidate_
     else:  # no labels (fixtures only): time the predictions of a model fitted on the fly
