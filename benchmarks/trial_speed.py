@@ -10,10 +10,14 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
+from pathlib import Path
 
-from pivot.trial import TrialConfig, run_trial
-from pivot.world import HiroSnapWorld
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the work tree's packages
+
+from pivot.trial import TrialConfig, run_trial  # noqa: E402
+from pivot.world import HiroSnapWorld  # noqa: E402
 
 
 def main() -> None:
