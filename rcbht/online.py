@@ -127,6 +127,7 @@ class _Segmenter:
         self.sty = np.zeros(naxes)
         self.syy = np.zeros(naxes)
         self.closed: list[list[list[float]]] = [[] for _ in range(naxes)]
+        self._closed_arr = [np.zeros((64, 6)) for _ in range(naxes)]  # the same, as arrays
         self.next_end = self.w  # smallest window end over the axes
 
     def _restart(self, j: int, t: np.ndarray, y: np.ndarray, last: int) -> None:
@@ -192,7 +193,13 @@ class _Segmenter:
         slope, icpt = prim.polyfit_octave(t[s0:i + 1], np.ascontiguousarray(y[s0:i + 1, j]))
         special = int(self.a[j]) == 0 and int(self.k[j]) == 1
         fin = i if special else i - self.w
-        self.closed[j].append(_segment_row(t, y[:, j], s0, fin, slope, icpt, None, p))
+        row = _segment_row(t, y[:, j], s0, fin, slope, icpt, None, p)
+        m = len(self.closed[j])
+        if m == len(self._closed_arr[j]):
+            self._closed_arr[j] = np.concatenate([self._closed_arr[j],
+                                                  np.zeros_like(self._closed_arr[j])])
+        self._closed_arr[j][m] = row
+        self.closed[j].append(row)
         if special:
             self.a[j], self.k[j] = 1, 1
         else:
@@ -208,7 +215,11 @@ class _Segmenter:
         ys = np.ascontiguousarray(y[s0:n, j])
         slope, icpt = prim.polyfit_octave(np.ascontiguousarray(t[s0:n]), ys)
         row = _segment_row(t, y[:n, j], s0, last, slope, icpt, ys, self.params)
-        return np.array([*self.closed[j], row], dtype=np.float64)
+        m = len(self.closed[j])
+        out = np.empty((m + 1, 6))
+        out[:m] = self._closed_arr[j][:m]
+        out[m] = row
+        return out
 
 
 def _decide_window(ss_total: float, ss_resid: float, params) -> int:
@@ -302,6 +313,15 @@ class _StateTrace:
         return Curve(self.p[:self.n], self.p_valid[:self.n])
 
 
+def _first_affected_time(old: np.ndarray, new: np.ndarray) -> float:
+    """Earliest start among the rows from the first differing row of two state lists on (rows
+    before it are identical, so earlier observations cannot change)."""
+    m = min(len(old), len(new))
+    r = next((i for i in range(m) if not np.array_equal(old[i], new[i])), m)
+    starts = np.concatenate([old[r:, 1], new[r:, 1]])
+    return float(starts.min()) if starts.size else math.inf
+
+
 def _lists_equal(a: Sequence[np.ndarray], b: Sequence[np.ndarray]) -> list[bool]:
     return [x.shape == y.shape and bool(np.array_equal(x, y)) for x, y in zip(a, b, strict=True)]
 
@@ -356,6 +376,9 @@ class OnlineVerifier:
         self._y = np.zeros((4096, 6))
         self.n = 0
         self._seg = _Segmenter(self.profile)
+        rank = self.profile.primitives.domain_rank
+        self._top = np.full((6, rank), -np.inf)
+        self._bottom = np.full((6, rank), np.inf)
         self._state_times: list[float] = [float(t0_s)]
         self._llbs: list[np.ndarray] = [np.zeros((0, 17))] * 6
         self._traces = {st: _StateTrace(st) for st in STATES}
@@ -481,6 +504,13 @@ class OnlineVerifier:
         self._t[i] = t
         self._y[i] = w
         self.n += 1
+        # running k largest (ascending) and k smallest values per axis, for the axis domain
+        for a in np.flatnonzero(w > self._top[:, 0]).tolist():
+            self._top[a, 0] = w[a]
+            self._top[a].sort()
+        for a in np.flatnonzero(w < self._bottom[:, -1]).tolist():
+            self._bottom[a, -1] = w[a]
+            self._bottom[a].sort()
         for j in self._seg.push(i, self._t, self._y):
             self._dirty.add(j)
         self._schedule()
@@ -529,23 +559,24 @@ class OnlineVerifier:
             # the batch's primitives_from_raw, compose_axis and low_level_behaviours, a stage
             # at a time (each stage is a pure function of the previous one's table)
             pp = prof.primitives
-            domain = prim.axis_domain(self._y[:n, j], pp)
+            domain = self._domain(j)  # = prim.axis_domain(self._y[:n, j], pp)
             raw, _ = prim.label_segments(raw6, j, domain, pp)
+            yield "label"
             merged = prim.merge_repeated(raw, pp)
-            yield
+            yield "merge_repeated"
             clean = prim.merge_by_duration(merged, pp)
-            yield
+            yield "merge_by_duration"
             rows = mcl.pair_primitives(clean, prof.compositions)
-            yield
+            yield "pair"
             for _ in range(prof.compositions.cleanup_cycles):
                 new = mcl.clean_up(rows, sd, prof.compositions)
                 if np.array_equal(new, rows):
                     break
                 rows = new
-                yield
+                yield "clean_up"
             llbs = beh.compose(rows, prof.behaviours)
             for _ in range(prof.behaviours.refinement_cycles):
-                yield
+                yield "refine"
                 refined = beh.refine(llbs, prof.behaviours)
                 if np.array_equal(refined, llbs):
                     break
@@ -555,9 +586,18 @@ class OnlineVerifier:
             self._snap_t[j] = t_snap
             return
         self._errors.pop(j, None)
-        yield
+        yield "llb_done"
         yield from self._install(j, llbs)
         self._snap_t[j] = t_snap
+
+    def _domain(self, j: int) -> float:
+        """:func:`rcbht.primitives.axis_domain` of axis j's samples so far, from the running
+        k largest / k smallest values (the same numbers, so the same result)."""
+        pp = self.profile.primitives
+        hi, lo = float(self._top[j, 0]), float(self._bottom[j, -1])
+        top = hi + pp.domain_margin * hi
+        bottom = lo - pp.domain_margin * lo
+        return abs(top) + abs(bottom)
 
     def _install(self, j: int, llbs: np.ndarray) -> Iterator[None]:
         """Use axis j's new LLBs: its state lists, then (one state per stage) the beliefs
@@ -571,11 +611,12 @@ class OnlineVerifier:
             lists = state_lists(self._llbs[j], windows, t_end)
             tr = self._traces[s]
             if not _lists_equal([tr.lists[j]], [lists[s]])[0]:
-                new = list(tr.lists)
+                old = tr.lists
+                new = list(old)
                 new[j] = lists[s]
                 tr.set_lists(new)
-                self._recompute(s, [j])
-                yield
+                self._recompute(s, [j], old)
+                yield "recompute"
 
     # -- state windows and lists -----------------------------------------------------------
     def _windows(self):
@@ -600,34 +641,47 @@ class OnlineVerifier:
             lists = [pa[s] for pa in per_axis]
             changed = [a for a, eq in enumerate(_lists_equal(tr.lists, lists)) if not eq]
             if changed:
+                old = tr.lists
                 tr.set_lists(lists)
-                self._recompute(s, changed)
+                self._recompute(s, changed, old)
 
     # -- the filter ------------------------------------------------------------------------
-    def _recompute(self, s: str, axes: Sequence[int]) -> None:
-        """After a change of the lists of ``axes`` in state s: the observations of every
-        sample so far from the new lists (the batch's vectorised functions); the beliefs of
-        an axis are recomputed from its first sample whose observation changed (earlier
-        beliefs depend on earlier observations only), then the key product."""
+    def _recompute(self, s: str, axes: Sequence[int],
+                   old_lists: Sequence[np.ndarray] | None = None) -> None:
+        """After a change of the lists of ``axes`` in state s: the observations of the
+        samples the change can reach (from the earliest start among the changed list rows,
+        ``old_lists`` = the lists before; all samples without it), with the batch's vectorised
+        functions; the beliefs of an axis are recomputed from its first sample whose
+        observation changed (earlier beliefs depend on earlier observations only), then the
+        key product."""
         tr = self._traces[s]
         if tr.n == 0:
             return
         k = tr.n
-        t = tr.t[:k]
         tb = self._tables[s]
         touched = False
         for a in axes:
             entries = tr.lists[a]
+            i0 = 0
+            if old_lists is not None:
+                t_aff = _first_affected_time(old_lists[a], entries)
+                i0 = int(np.searchsorted(tr.t[:k], t_aff - 2 * STEP_TOLERANCE_S))
+                if i0 >= k:
+                    continue
+            t = tr.t[i0:k]
             cur = current_llb(entries, t)
             cum = cumulative_durations(entries, t)
-            diff = (cur != tr.cur[:k, a]) | (np.abs(cum - tr.cum[:k, a]) > _OBS_TOLERANCE_S
-                                             ).any(axis=1)
+            diff = (cur != tr.cur[i0:k, a]) | (np.abs(cum - tr.cum[i0:k, a]) > _OBS_TOLERANCE_S
+                                               ).any(axis=1)
             if not diff.any():
                 continue
+            tr.cur[i0:k, a] = cur
+            tr.cum[i0:k, a] = cum
+            cur, cum = tr.cur[:k, a], tr.cum[:k, a]
+            t = tr.t[:k]
+            diff = np.concatenate([np.zeros(i0, dtype=bool), diff])
             touched = True
             i = int(diff.argmax())
-            tr.cur[:k, a] = cur
-            tr.cum[:k, a] = cum
             sl = slice(a, a + 1)
             if self.settings.filter == "code":
                 obs = StateObservations(s, None, t, cur[:, None], cum[:, None, :], ())
