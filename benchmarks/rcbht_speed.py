@@ -140,6 +140,10 @@ def bench_verifier(trials: list[Trial]) -> dict:
              if v is not None]
     out: dict = {"verifier_fit_s": None, "verifier_median_ms": None}
     if len({y for _, y in train}) == 2:
+        # warm-up (imports, thread-pool probe) on a few trials of each class, not timed
+        few = [t for t in train if t[1] == "success"][:6] + [t for t in train
+                                                              if t[1] == "failure"][:6]
+        SnapVerifier().fit([m for m, _ in few], [y for _, y in few])
         t0, c0 = time.perf_counter(), time.process_time()
         model = SnapVerifier().fit([m for m, _ in train], [y for _, y in train])
         out["verifier_fit_s"] = round(time.perf_counter() - t0, 3)
