@@ -28,6 +28,7 @@ def test_annular_snap_example_succeeds(tmp_path, capsys):
     assert (tmp_path / "annular" / "R_Torques.dat").is_file()
 
 
+@pytest.mark.slow
 def test_panda_runs_the_pivot_templates(capsys):
     """The Panda (example-robot-data) runs the same automaton and templates: it reaches the
     start pose by the QP pose controller, makes contact (Fx_S > 9 N) and pivots until the

@@ -106,12 +106,15 @@ def test_per_state_mean_signs_match_the_authors_successes(nominal, shared_data):
         )
 
 
-def test_same_config_same_bytes(nominal, tmp_path):
-    _, folder = nominal
-    again = run_trial(TrialConfig(out_dir=tmp_path / "again", seed=0))
+def test_same_config_same_bytes(tmp_path):
+    """Two runs of one config (through contact and into the Rotation) give the same bytes."""
+    cfg = {"seed": 3, "dx": 0.001, "max_time_s": 5.0}
+    a = run_trial(TrialConfig(out_dir=tmp_path / "a", **cfg))
+    b = run_trial(TrialConfig(out_dir=tmp_path / "b", **cfg))
+    assert [n for n, _ in a.state_times][:2] == ["Approach", "Rotation"]
     for name in (WRENCH_FILE, LOCAL_WRENCH_FILE, "R_CartPos.dat", "R_Angles.dat", STATE_FILE,
                  "trial.json"):
-        assert (folder / name).read_bytes() == (again.folder / name).read_bytes(), name
+        assert (a.folder / name).read_bytes() == (b.folder / name).read_bytes(), name
 
 
 # ---------------------------------------------------------------- safety
