@@ -338,13 +338,15 @@ class OnlineVerifier:
     automaton state (the state file's first entry; 0 for the lab's logs).
     ``max_gap_periods``: a time step longer than this many periods is a gap; ``on_gap``:
     ``"error"`` or ``"flag"``. ``derive_every``: samples between the starts of two LLB
-    re-derivations (each spread over several updates). ``name``: the trial name reported by
-    :meth:`finalize`.
+    re-derivations (each spread over several updates). ``settle_s``: a completed state is
+    judged once every axis's LLBs were derived from data this long past its end (LLBs around
+    a transition are provisional until the primitives there close; 0 = as soon as they cover
+    the end). ``name``: the trial name reported by :meth:`finalize`.
     """
 
     def __init__(self, model: PRCBHT, *, period_s: float = 0.005, t0_s: float = 0.0,
                  max_gap_periods: float = 10.0, on_gap: str = "error", derive_every: int = 24,
-                 name: str = "online") -> None:
+                 settle_s: float = 1.0, name: str = "online") -> None:
         model._check_fitted()
         if on_gap not in ("error", "flag"):
             raise ValueError(f"on_gap must be 'error' or 'flag', got {on_gap!r}")
@@ -358,6 +360,9 @@ class OnlineVerifier:
         self.max_gap_periods = float(max_gap_periods)
         self.on_gap = on_gap
         self.derive_every = max(1, int(derive_every))
+        if not (settle_s >= 0 and math.isfinite(settle_s)):
+            raise ValueError(f"settle_s must be >= 0, got {settle_s!r}")
+        self.settle_s = float(settle_s)
         self.name = name
         s = self.settings
         self._keys = KEY_TABLES[s.key_table]
@@ -522,7 +527,8 @@ class OnlineVerifier:
 
     # -- LLB re-derivation -----------------------------------------------------------------
     def _schedule(self) -> None:
-        urgent = self._awaiting is not None and self._job is None
+        urgent = (self._awaiting is not None and self._job is None
+                  and float(self._t[self.n - 1]) >= self._awaiting)
         if urgent:
             # a completed state waits for LLBs derived from data up to its end: catch up
             # now, without the pause between derivations
@@ -863,8 +869,10 @@ class OnlineVerifier:
             if s == "Mating" and not (s_.mating_cap_s is not None and tr.t[tr.n - 1]
                                       >= round(w.start_s + s_.mating_cap_s, 9) - 1e-9):
                 break  # Mating is judged once its (capped) window is complete
-            if self._snap_t.min() < w.end_s:
-                self._awaiting = w.end_s  # judged once every axis's LLBs cover its end
+            if self._snap_t.min() < w.end_s + self.settle_s:
+                # judged once every axis's LLBs come from data settle_s past its end (the
+                # primitives around the transition are still open before that)
+                self._awaiting = w.end_s + self.settle_s
                 break
             cached = self._judged.get(s)
             if cached is not None and cached[0] == versions:
