@@ -1,0 +1,82 @@
+"""Verifier protocol: groups (aliases, duplicates, near-duplicate runs) never straddle folds;
+metrics; the session breakdown that exposes a session leak."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rcbht.protocol import (
+    TrialRecord,
+    assign_groups,
+    binary_metrics,
+    load_split,
+    outer_splits,
+    session_of,
+    summarise,
+)
+
+
+def _rec(tid: str, label: int, **kw) -> TrialRecord:
+    return TrialRecord(trial_id=tid, split="t", source=kw.pop("source", "S"), label=label,
+                       path=Path(tid), t_last=10.0, n_state_times=4, failed_state=None, **kw)
+
+
+def test_aliases_duplicates_and_deviations_share_a_group():
+    rows = [
+        _rec("A", 1, source_path="x/A"),
+        _rec("B", 0, aliases=("old/A",)),            # alias naming A's folder
+        _rec("C", 0, duplicate_of="D"),
+        _rec("D", 0),
+        _rec("E", 0, deviation=("+0.0075", "", "")),
+        _rec("F", 0, deviation=("+0.0075", "", "")),  # same deviation: near-duplicate run
+        _rec("G", 0, deviation=("+0.0075", "", ""), source="other"),
+        _rec("H", 1, wrench_sha1="abc"),
+        _rec("I", 1, wrench_sha1="abc"),
+        _rec("J", 1),
+    ]
+    assign_groups(rows)
+    g = {r.trial_id: r.group for r in rows}
+    assert g["A"] == g["B"] and g["C"] == g["D"] and g["E"] == g["F"] and g["H"] == g["I"]
+    assert len({g["A"], g["C"], g["E"], g["G"], g["H"], g["J"]}) == 6
+
+
+def test_outer_folds_never_split_a_group():
+    rng = np.random.default_rng(0)
+    rows = [_rec(f"T{i}", int(i % 3 == 0), deviation=(str(i // 2), "", "")) for i in range(60)]
+    rng.shuffle(rows)
+    assign_groups(rows)
+    groups = np.array([r.group for r in rows])
+    for train, test in outer_splits(rows, 5, seed=1):
+        assert not set(groups[train]) & set(groups[test])
+        assert {rows[i].label for i in test} == {0, 1}
+
+
+def test_metrics_and_mixed_session_breakdown():
+    m = binary_metrics(np.array([1, 1, 0, 0]), np.array([1, 0, 0, 0]), np.array([.9, .4, .1, .2]))
+    assert m["balanced_accuracy"] == pytest.approx(0.75) and m["accuracy"] == 0.75
+    assert m["confusion"] == {"tp": 1, "fn": 1, "tn": 2, "fp": 0}
+    assert m["brier"] == pytest.approx((0.01 + 0.36 + 0.01 + 0.04) / 4)
+    # a verdict that only recognises the session scores well overall, at chance within it
+    rows = [_rec("X__20121127-S-1", 1), _rec("X__20121127-S-2", 1),
+            _rec("X__20160930-S-3", 1), _rec("X__20160930-E-4", 0)]
+    res = summarise(rows, [1, 1, 0, 0])
+    assert res["balanced_accuracy"] == pytest.approx(5 / 6)
+    assert res["mixed_sessions"]["sessions"] == ["20160930"]
+    assert res["mixed_sessions"]["balanced_accuracy"] == pytest.approx(0.5)
+    assert session_of("SIME__XX+x0.0075") == "undated"
+
+
+@pytest.mark.shared
+def test_shared_manifests_groups(shared_data):
+    sim = load_split(shared_data, "hiro_sim")
+    assert len(sim) == 140 and len({r.group for r in sim}) < 140
+    by_id = {r.trial_id: r for r in sim}
+    # XX+x0.0075__FC002+x0.0075 and FC005b+x0.0075... carry the same deviation
+    a = by_id["SIME__XX+x0.0075"]
+    b = by_id["SIME__XX+x0.0075__FC002+x0.0075"]
+    assert a.group == b.group
+    real = load_split(shared_data, "real_hiro")
+    assert len(real) == 67
