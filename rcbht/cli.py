@@ -160,6 +160,18 @@ def _add_replay(sub: argparse._SubParsersAction) -> None:
     add_replay(sub)
 
 
+def _add_diagnose_train(sub: argparse._SubParsersAction) -> None:
+    from .diagnosis_cli import add_diagnose_train
+
+    add_diagnose_train(sub)
+
+
+def _add_diagnose(sub: argparse._SubParsersAction) -> None:
+    from .diagnosis_cli import add_diagnose
+
+    add_diagnose(sub)
+
+
 # ------------------------------------------------------------------------------------------
 
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
@@ -168,6 +180,8 @@ SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_verify,
     _add_evaluate,
     _add_replay,
+    _add_diagnose_train,
+    _add_diagnose,
 ]
 """Registration functions, one per subcommand (add yours here)."""
 

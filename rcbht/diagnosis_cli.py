@@ -1,0 +1,213 @@
+"""``rcbht diagnose-train`` and ``rcbht diagnose`` (issue 11; thin over rcbht.diagnosis).
+
+Labels of a training trial, first found wins: ``--labels`` manifest (columns trial_id, dx, dy,
+dyaw), the trial's ``trial.json`` (snapsense runs), the offsets in the folder name (the
+authors' SIM error set). Trials without a deviation (success runs, the ``XX`` folder) are
+skipped; ``--exclude`` drops names (the untrustworthy ones of the data README: see
+``UNTRUSTED_HIRO_SIM``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+UNTRUSTED_HIRO_SIM: tuple[str, ...] = (
+    "FC003b+x0.0085-y0.005",  # the -0.005 was a z offset before the Dec-2016 renaming
+    "XX+x0.0075-y0.005",  # its ReadMe names another run (FC002b ... -z0.531)
+    "FC001-x0.01",  # negative x, although x deviations are positive only
+    "XX+x0.0085+r0.1745", "XX+r0.1745",  # one run under two names
+    "XX-y0.0094+r0.1901", "XX+y0.0094+r0.1901",  # one run under two names
+)
+"""Folder-name fragments of ``../shared/data/hiro_sim/README.md`` Quirk 16 and Size (1)."""
+
+
+def _error(msg: str):
+    from .cli import CommandError
+
+    return CommandError(msg)
+
+
+def _trial_dirs(paths: list[str]) -> list[Path]:
+    from .trial import find_trials
+
+    try:
+        dirs = find_trials(paths)
+    except FileNotFoundError as exc:
+        raise _error(str(exc)) from None
+    if not dirs:
+        raise _error(f"no trial folder (holding R_Torques.dat or Torques.dat) under: "
+                     f"{', '.join(paths)}")
+    return dirs
+
+
+def _prepare(d: Path, prcbht):
+    from .diagnosis import prepare_input
+    from .taxonomy import AnalysisError
+    from .trial import TrialFormatError
+
+    try:
+        return prepare_input(d, prcbht)
+    except (TrialFormatError, FileNotFoundError, AnalysisError) as exc:
+        raise _error(str(exc)) from None
+
+
+def _cmd_diagnose_train(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from .diagnosis import (
+        DeviationDiagnoser,
+        DiagnosisError,
+        cross_validate,
+        diagnosis_feature_names,
+        diagnosis_features,
+        label_from_trial_json,
+        parse_deviation_name,
+        read_labels_csv,
+    )
+
+    try:
+        table = read_labels_csv(args.labels) if args.labels else {}
+    except DiagnosisError as exc:
+        raise _error(str(exc)) from None
+    excluded = tuple(args.exclude or ()) + (UNTRUSTED_HIRO_SIM if args.exclude_untrusted
+                                            else ())
+    dirs = _trial_dirs(args.trial_dirs)
+    prcbht = None
+    if not args.no_beliefs:
+        from .prcbht import load_bundled
+
+        prcbht = load_bundled()
+    X, labels, names, skipped = [], [], [], []
+    for d in tqdm(dirs, desc="diagnose-train", unit="trial", disable=not sys.stderr.isatty()):
+        name = d.resolve().name
+        if any(frag in name for frag in excluded):
+            skipped.append((name, "excluded"))
+            continue
+        try:
+            label = table.get(name) or label_from_trial_json(d) or parse_deviation_name(name)
+        except DiagnosisError as exc:
+            raise _error(str(exc)) from None
+        if label is None or label.is_zero:
+            skipped.append((name, "no deviation"))
+            continue
+        X.append(diagnosis_features(_prepare(d, prcbht), not args.no_beliefs))
+        labels.append(label)
+        names.append(name)
+    if len(labels) < 4:
+        raise _error(f"{len(labels)} labelled trials with a deviation; at least 4 needed")
+    import numpy as np
+
+    X = np.asarray(X)
+    params = {"C": args.C, "use_beliefs": not args.no_beliefs}
+    fnames = diagnosis_feature_names(not args.no_beliefs)
+    try:
+        model = DeviationDiagnoser(seed=args.seed, **params).fit(
+            X, labels, [lb.group_key() for lb in labels], fnames)
+        cv = (cross_validate(X, labels, [lb.group_key() for lb in labels], args.cv, args.seed,
+                             fnames, **params) if args.cv else None)
+    except DiagnosisError as exc:
+        raise _error(str(exc)) from None
+    if cv is not None:
+        model.training_["cross_validation"] = {k: cv[k] for k in ("folds", "all", "single")}
+    model.training_["trials"] = names
+    model.training_["excluded"] = [n for n, why in skipped if why == "excluded"]
+    model.save(args.out)
+    summary = {"out": str(args.out), "n_trials": len(labels), "skipped": len(skipped),
+               "excluded": model.training_["excluded"], "types": model.training_["types"]}
+    if cv is not None:
+        summary["cross_validation"] = model.training_["cross_validation"]
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"diagnoser: {len(labels)} trials ({summary['types']}), {len(skipped)} skipped, "
+              f"written {args.out}")
+        if cv is not None:
+            for part in ("all", "single"):
+                f = cv[part]
+                mae = f["median_abs_error"]
+                print(f"  grouped {cv['folds']}-fold CV, {part} ({f['n']} trials): type "
+                      f"{f['type_accuracy']:.3f}, sign {f['sign_accuracy'] or 0:.3f}, median "
+                      f"|error| x {_mm(mae['x'])} mm, y {_mm(mae['y'])} mm, yaw "
+                      f"{_mm(mae['yaw'])} mrad")
+    return 0
+
+
+def _mm(v: float | None) -> str:
+    return "-" if v is None else f"{1000 * v:.2f}"
+
+
+def _add_diagnose_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "diagnose-train", help="fit the deviation diagnoser on labelled failure trials",
+        description="Fit the deviation diagnoser (type x/y/yaw, sign, magnitude) on trial "
+        "folders whose deviation is known (--labels manifest, trial.json or the folder name) "
+        "and write it as JSON.")
+    p.add_argument("trial_dirs", nargs="+", metavar="TRIAL_DIR")
+    p.add_argument("--labels", metavar="CSV", help="manifest with trial_id, dx, dy, dyaw "
+                   "(m, m, rad)")
+    p.add_argument("--out", required=True, metavar="MODEL.json")
+    p.add_argument("--exclude", action="append", metavar="NAME",
+                   help="skip trials whose folder name contains NAME (repeatable)")
+    p.add_argument("--exclude-untrusted", action="store_true",
+                   help="skip the untrustworthy names of the hiro_sim README (Quirk 16)")
+    p.add_argument("--cv", type=int, default=5, metavar="K",
+                   help="grouped K-fold cross-validation figures (0: none; default 5)")
+    p.add_argument("--C", type=float, default=0.01, help="inverse L2 strength (default 0.01)")
+    p.add_argument("--no-beliefs", action="store_true", help="no pRCBHT belief features")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.set_defaults(func=_cmd_diagnose_train)
+
+
+def _cmd_diagnose(args: argparse.Namespace) -> int:
+    from .diagnosis import DeviationDiagnoser, DiagnosisError
+
+    if not args.model:
+        raise _error("--model: no diagnoser given (fit one with rcbht diagnose-train)")
+    try:
+        model = DeviationDiagnoser.load(args.model)
+    except DiagnosisError as exc:
+        raise _error(str(exc)) from None
+    prcbht = None
+    if model.use_beliefs:
+        from .prcbht import load_bundled
+
+        prcbht = load_bundled()
+    dirs = _trial_dirs(args.trials)
+    out = []
+    for d in dirs:
+        try:
+            out.append(model.diagnose(_prepare(d, prcbht)))
+        except DiagnosisError as exc:
+            raise _error(str(exc)) from None
+    if args.json:
+        payload = [d.to_json() for d in out]
+        print(json.dumps(payload if len(payload) > 1 else payload[0], indent=1))
+    else:
+        for d in out:
+            p = " ".join(f"{k} {v:.2f}" for k, v in d.probabilities.items())
+            scale = 1000.0
+            unit = "mm" if d.unit == "m" else "mrad"
+            print(f"{d.trial}: {'+' if d.sign > 0 else '-'}{d.type} "
+                  f"{scale * d.magnitude:.1f} ± {scale * d.magnitude_sigma:.1f} {unit} "
+                  f"(p type: {p}; p sign {d.sign_probability:.2f})")
+            print("  because: " + ", ".join(f"{n} {c:+.2f}" for n, c in d.contributions))
+    return 0
+
+
+def _add_diagnose(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "diagnose", help="diagnose which approach deviation made trials fail",
+        description="Estimate the deviation (type x/y/yaw, sign, magnitude ± sigma, "
+        "probability per type) of each trial folder with a diagnoser from diagnose-train.")
+    p.add_argument("trials", nargs="+", metavar="TRIAL")
+    p.add_argument("--model", metavar="M", help="diagnoser JSON (from rcbht diagnose-train)")
+    p.add_argument("--json", action="store_true", help="print JSON (one object per trial)")
+    p.set_defaults(func=_cmd_diagnose)
+
+
+add_diagnose_train = _add_diagnose_train
+add_diagnose = _add_diagnose
