@@ -20,9 +20,11 @@ Inputs are what :mod:`rcbht` computes anyway, nothing from the robot or controll
   :data:`TAXONOMY_FEATURES`);
 * the pRCBHT success beliefs per verified state (the bundled pRCBHT, optional);
 * a few **contact signature** features the taxonomy does not keep: per axis the signed change
-  of the mean wrench between the first and last 0.5 s of the Approach window, and the signed
-  extreme of the wrench relative to that baseline (N, N·m, in the log's frame). The sign of a
-  lateral offset lives there: the taxonomy's labels and amplitudes are mostly unsigned.
+  of the mean wrench between the first and last 0.5 s of the Approach window; and, for the
+  Approach, Rotation and Snap windows, the window's mean wrench and its signed extreme
+  relative to the Approach baseline (its first 0.5 s) (N, N·m, in the log's frame; 0 for an
+  unreached state). The sign of a lateral offset lives there: the taxonomy's labels and
+  amplitudes are mostly unsigned.
 
 The model is small and explainable (every part linear on standardised features, so a
 diagnosis lists its largest feature contributions):
@@ -59,7 +61,7 @@ DEVIATION_TYPES: tuple[str, ...] = ("x", "y", "yaw")
 TYPE_SCALES: dict[str, float] = {"x": 0.02, "y": 0.01, "yaw": 0.5}
 """Range of each component in the authors' generator (m, m, rad; pivot.md §7)."""
 TYPE_UNITS: dict[str, str] = {"x": "m", "y": "m", "yaw": "rad"}
-DIAGNOSED_STATES: tuple[str, ...] = ("Approach", "Rotation")
+DIAGNOSED_STATES: tuple[str, ...] = ("Approach", "Rotation", "Snap")
 TAXONOMY_FEATURES: tuple[str, ...] = (
     "llb_share_FX", "llb_share_CT", "llb_share_PS", "llb_share_PL", "llb_share_AL",
     "llb_share_SH", "ct_count", "ct_amp_max", "llb_amp_mean", "mc_avg_mean", "mc_amp_max",
@@ -226,29 +228,43 @@ def prepare_input(trial: Any, prcbht: Any | None = None) -> DiagnosisInput:
 
 def diagnosis_feature_names(use_beliefs: bool = True) -> list[str]:
     names = _taxonomy_names()
-    for axis in AXES:
-        names += [f"Approach.{axis}.contact_shift", f"Approach.{axis}.contact_extreme"]
+    names += [f"Approach.{axis}.contact_shift" for axis in AXES]
+    for state in DIAGNOSED_STATES:
+        for axis in AXES:
+            names += [f"{state}.{axis}.contact_mean", f"{state}.{axis}.contact_extreme"]
     if use_beliefs:
         names += [f"{s}.prcbht_belief" for s in BELIEF_STATES]
     return names
 
 
-def _signature(time_s: np.ndarray, wrench: np.ndarray, lo: float, hi: float) -> list[float]:
-    """Per axis: mean of the last minus mean of the first SIGNATURE_WINDOW_S of [lo, hi], and
-    the signed extreme of the wrench relative to that first mean."""
-    sel = (time_s >= lo) & (time_s <= hi)
-    w = wrench[sel]
-    t = time_s[sel]
-    if w.shape[0] < 2:
-        return [0.0] * (2 * len(AXES))
-    base = w[t <= t[0] + SIGNATURE_WINDOW_S].mean(axis=0)
-    last = w[t >= t[-1] - SIGNATURE_WINDOW_S].mean(axis=0)
-    rel = w - base
-    k = np.argmax(np.abs(rel), axis=0)
-    extreme = rel[k, np.arange(rel.shape[1])]
-    out: list[float] = []
-    for j in range(len(AXES)):
-        out += [float(last[j] - base[j]), float(extreme[j])]
+def _window(time_s: np.ndarray, wrench: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    return wrench[(time_s >= lo) & (time_s <= hi)]
+
+
+def _signature(time_s: np.ndarray, wrench: np.ndarray, windows: Sequence) -> list[float]:
+    """Contact signature (see the module docstring), in diagnosis_feature_names order."""
+    app = windows[0]
+    n = len(AXES)
+    if not app.reached:
+        return [0.0] * (n + 2 * n * len(DIAGNOSED_STATES))
+    t_app = time_s[(time_s >= app.start_s) & (time_s <= app.end_s)]
+    w_app = _window(time_s, wrench, app.start_s, app.end_s)
+    if w_app.shape[0] < 2:
+        return [0.0] * (n + 2 * n * len(DIAGNOSED_STATES))
+    base = w_app[t_app <= t_app[0] + SIGNATURE_WINDOW_S].mean(axis=0)
+    last = w_app[t_app >= t_app[-1] - SIGNATURE_WINDOW_S].mean(axis=0)
+    out = [float(v) for v in last - base]
+    for win in windows[: len(DIAGNOSED_STATES)]:
+        w = _window(time_s, wrench, win.start_s, win.end_s) if win.reached else wrench[:0]
+        if w.shape[0] == 0:
+            out += [0.0] * (2 * n)
+            continue
+        rel = w - base
+        mean = rel.mean(axis=0)
+        k = np.argmax(np.abs(rel), axis=0)
+        extreme = rel[k, np.arange(n)]
+        for j in range(n):
+            out += [float(mean[j]), float(extreme[j])]
     return out
 
 
@@ -270,12 +286,7 @@ def diagnosis_features(item: DiagnosisInput, use_beliefs: bool = True) -> np.nda
     full = _EXTRACTOR.transform_states(item.matrices, n_states=len(DIAGNOSED_STATES))
     vec = list(full[_taxonomy_index()])
     windows = state_windows(item.matrices.state_times_s, item.matrices.t_end_s)
-    app = windows[0]
-    if app.reached:
-        vec += _signature(np.asarray(item.time_s, float), np.asarray(item.wrench, float),
-                          app.start_s, app.end_s)
-    else:
-        vec += [0.0] * (2 * len(AXES))
+    vec += _signature(np.asarray(item.time_s, float), np.asarray(item.wrench, float), windows)
     if use_beliefs:
         b = item.beliefs or {}
         vec += [float(b.get(s, 0.0)) for s in BELIEF_STATES]
