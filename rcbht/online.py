@@ -609,12 +609,16 @@ class OnlineVerifier:
         """Use axis j's new LLBs: its state lists, then (one state per stage) the beliefs
         of the states whose lists changed."""
         self._llbs[j] = np.asarray(llbs, dtype=np.float64)
+        sig, lists = None, None
         for s in STATES:
             if self._signature is None:
                 return
-            # lists from the windows of now (a transition may have come between stages)
-            windows, t_end = self._windows()
-            lists = state_lists(self._llbs[j], windows, t_end)
+            if sig != self._signature:
+                # lists from the windows of now (a transition may have come between stages;
+                # the data end alone changes no list, see _refresh_windows)
+                windows, t_end = self._windows()
+                lists = state_lists(self._llbs[j], windows, t_end)
+                sig = self._signature
             tr = self._traces[s]
             if not _lists_equal([tr.lists[j]], [lists[s]])[0]:
                 old = tr.lists
