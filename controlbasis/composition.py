@@ -16,7 +16,7 @@ from typing import Literal
 import numpy as np
 
 from controlbasis.controller import ControlCommand, Controller
-from controlbasis.linalg import row_basis
+from controlbasis.linalg import identity, row_basis
 
 __all__ = ["Compound", "subject_to", "nullspace_projector"]
 
@@ -52,6 +52,7 @@ class Compound:
         self.effector = dominant.effector
         self.model = self.effector.model
         self.name = f"({subordinate.name} < {dominant.name})"
+        self._identity = identity(self.effector.size)  # joint-space rows: A dq is dq
 
     @property
     def members(self) -> list[Controller]:
@@ -65,9 +66,10 @@ class Compound:
             projected = dom.project_nullspace(sub.dq)
         else:  # N = I - U^T U with U orthonormal rows, applied without forming N
             U = dom.update_rows
-            projected = sub.dq - U.T @ (U @ sub.dq) if U.shape[0] else sub.dq
+            projected = sub.dq - U.T.dot(U.dot(sub.dq)) if U.shape[0] else sub.dq
         dq = dom.dq + projected  # finite: members never emit NaN
-        levels = dom.levels + [(A, A @ dq) for A, _ in sub.levels]
+        eye = self._identity
+        levels = dom.levels + [(A, dq.copy() if A is eye else A.dot(dq)) for A, _ in sub.levels]
         states = {**dom.states, **sub.states}
         return ControlCommand(
             dq=dq,
@@ -84,11 +86,11 @@ class Compound:
 
 def _extend_basis(U: np.ndarray, projected: np.ndarray, dq_dom: np.ndarray) -> np.ndarray:
     """U with the normalised projected subordinate update appended (if not negligible)."""
-    norm = float(np.sqrt(projected @ projected))
-    if norm <= 1e-12 * max(1.0, float(np.sqrt(dq_dom @ dq_dom))):
+    norm = float(np.sqrt(projected.dot(projected)))
+    if norm <= 1e-12 * max(1.0, float(np.sqrt(dq_dom.dot(dq_dom)))):
         return U
-    r = projected - U.T @ (U @ projected) if U.shape[0] else projected  # Gram-Schmidt pass 2
-    rn = float(np.sqrt(r @ r))
+    r = projected - U.T.dot(U.dot(projected)) if U.shape[0] else projected  # Gram-Schmidt pass 2
+    rn = float(np.sqrt(r.dot(r)))
     return np.vstack([U, r / rn]) if rn > 1e-300 else U
 
 

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike
 from scipy.linalg import lapack
 
 from controlbasis.effector import Effector
-from controlbasis.linalg import all_finite, row_basis, svd_thin
+from controlbasis.linalg import all_finite, identity, row_basis, svd_thin
 from controlbasis.potentials import Potential
 from controlbasis.sensors import WORLD
 from controlbasis.validation import as_vector
@@ -104,17 +104,20 @@ class ControlCommand:
         if self._gram is not None:
             J, gram = self._gram
             if not isinstance(gram, tuple):  # first use: factorise J J^T (undamped)
-                L, info = lapack.dpotrf(gram, lower=1)
+                # factorise and solve in one LAPACK call (dposv); the Gram matrix is
+                # symmetric, so its transpose is the Fortran-ordered copy LAPACK wants
+                L, y, info = lapack.dposv(gram.T, J.dot(v), lower=1)
                 d = L.diagonal().tolist()
                 # well conditioned: Cholesky is exact to ~cond * eps; otherwise use the SVD
                 ok = info == 0 and min(d) > 1e-3 * max(d)
-                gram = (L,) if ok else None
-                self._gram = None if gram is None else (J, gram)
-            if gram is not None:
-                y, _ = lapack.dpotrs(gram[0], J @ v, lower=1)
-                return v - J.T @ y
+                self._gram = (J, (L,)) if ok else None
+                if ok:
+                    return v - J.T.dot(y)
+            else:
+                y, _ = lapack.dpotrs(gram[0], J.dot(v), lower=1)
+                return v - J.T.dot(y)
         B = self.task_basis
-        return v - B.T @ (B @ v) if B.shape[0] else v
+        return v - B.T.dot(B.dot(v)) if B.shape[0] else v
 
     def __repr__(self) -> str:
         return f"ControlCommand(state={self.state!r}, dq={np.array2string(self.dq, precision=4)})"
@@ -184,6 +187,8 @@ class Controller:
         self._columns = None if all_cols else effector.v_indices
         self._damping2 = self.damping**2
         self._damping_eye: dict[int, np.ndarray] = {}
+        # joint-space potentials' Jacobian is the shared identity: J^T x is then x itself
+        self._identity = identity(effector.size)
         self.tol_value, self.tol_rate = float(tol_value), float(tol_rate)
         frame = getattr(sensor, "frame", effector.name)
         self.name = name or f"{type(potential).__name__.removesuffix('Potential').lower()}@{frame}"
@@ -235,7 +240,7 @@ class Controller:
         step = self.gain * pv.gradient
         gram = None
         if self.mapping == "transpose":
-            dq = -(J.T @ step)
+            dq = -step if J is self._identity else -(J.T.dot(step))
         else:
             dq, gram = self._damped_pinv_step(J, step)
         if not all_finite(dq):
@@ -247,7 +252,7 @@ class Controller:
             states={self.name: state},
             task_rows=J,
             update_rows=lambda: _unit_row(dq),
-            levels=[(J, J @ dq)],
+            levels=[(J, dq.copy() if J is self._identity else J.dot(dq))],
             value=pv.value,
             error=pv.error,
             gradient=pv.gradient,
@@ -256,21 +261,20 @@ class Controller:
 
     def _damped_pinv_step(self, J: np.ndarray, step: np.ndarray):
         """-J^T (J J^T + damping^2 I)^-1 step by Cholesky; SVD when that fails (rank loss)."""
-        JJt = J @ J.T
+        JJt = J.dot(J.T)
         m = JJt.shape[0]
         if self._damping2 > 0:
             damp = self._damping_eye.get(m)
             if damp is None:
                 damp = self._damping_eye[m] = self._damping2 * np.eye(m)
-            L, info = lapack.dpotrf(JJt + damp, lower=1)
+            # factorise and solve in one LAPACK call; symmetric, so .T is the Fortran layout
+            _, y, info = lapack.dposv((JJt + damp).T, step, lower=1, overwrite_a=1)
             if info == 0:
-                y, info = lapack.dpotrs(L, step, lower=1)
-                if info == 0:
-                    return -(J.T @ y), (J, JJt)
+                return -(J.T.dot(y)), (J, JJt)
         u, s, vt = svd_thin(J)
         s0 = s[0] if s.size else 0.0
         inv = np.where(s > 1e-12 * s0, s / (s * s + self._damping2 + (s == 0)), 0.0)
-        return -(vt.T @ (inv * (u.T @ step))), (J, JJt)
+        return -(vt.T.dot(inv * u.T.dot(step))), (J, JJt)
 
     def _state(self, value: float, dt: float) -> State:
         prev, self._previous_value = self._previous_value, value
@@ -300,7 +304,7 @@ class Controller:
 
 def _unit_row(dq: np.ndarray) -> np.ndarray:
     """dq / |dq| as a 1-row matrix (no rows if dq is 0): the gradient-mode update basis."""
-    norm = math.sqrt(float(dq @ dq))
+    norm = math.sqrt(float(dq.dot(dq)))
     return (dq / norm)[None, :] if norm > 1e-300 else np.zeros((0, dq.size))
 
 

@@ -48,6 +48,9 @@ class Effector:
         self.q_indices = np.array([-1 if i is None else i for i in q_idx], dtype=int)
         self._all_positions = bool(self._q_has_position.all())
         self._additive = self._all_positions and model.nq == model.nv
+        # contiguous joints (the usual case) are read and advanced through a slice, which
+        # costs a fraction of fancy indexing on every control cycle
+        self._q_slice = _as_slice(self.q_indices) if self._all_positions else None
         self.size = len(names)
 
         lo = np.full(self.size, -np.inf)
@@ -93,6 +96,8 @@ class Effector:
     def positions(self, q: ArrayLike | None = None) -> np.ndarray:
         """This effector's joint positions in `q` (default: the model's last update)."""
         q = self.model.q if q is None else np.asarray(q, dtype=float)
+        if self._q_slice is not None:
+            return q[self._q_slice].copy()
         if self._all_positions:
             return q[self.q_indices]
         out = np.zeros(self.size)
@@ -107,12 +112,25 @@ class Effector:
     def apply(self, q: ArrayLike, dq: ArrayLike, dt: float) -> np.ndarray:
         """q advanced by the effector velocity `dq` for `dt` s; other joints unchanged."""
         if self._additive:
-            q_next = np.array(q, dtype=float)
-            q_next[self.q_indices] += np.asarray(dq) * dt
-            return q_next
+            return self._advance(np.array(q, dtype=float), np.asarray(dq) * dt)
         v = np.zeros(self.model.nv)
         v[self.v_indices] = dq
         return self.model.integrate(q, v, dt)
 
+    def _advance(self, q_next: np.ndarray, delta_q: np.ndarray) -> np.ndarray:
+        """q_next (a fresh copy of q, additive effectors only) += delta_q on these joints."""
+        if self._q_slice is not None:
+            q_next[self._q_slice] += delta_q
+        else:
+            q_next[self.q_indices] += delta_q
+        return q_next
+
     def __repr__(self) -> str:
         return f"Effector({self.name!r}, {list(self.joint_names)})"
+
+
+def _as_slice(indices: np.ndarray) -> slice | None:
+    """slice(a, b) when `indices` is a, a+1, ..., b-1; else None."""
+    if indices.size and np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
+        return slice(int(indices[0]), int(indices[0]) + indices.size)
+    return None

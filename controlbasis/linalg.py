@@ -43,4 +43,6 @@ def row_basis(rows: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
 
 def all_finite(a: np.ndarray) -> bool:
     """True when no entry is NaN or inf (a sum is NaN/inf exactly then, barring overflow)."""
+    if a.ndim == 1:  # a Python sum over tolist() costs a third of ndarray.sum() at this size
+        return math.isfinite(sum(a.tolist()))
     return math.isfinite(float(a.sum()))

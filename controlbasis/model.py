@@ -108,6 +108,7 @@ class RobotModel:
         for i, f in enumerate(model.frames):
             self._frame_ids.setdefault(f.name, i)
         self._joint_ids = {n: i for i, n in enumerate(model.names) if i > 0}
+        self._q_shape = (model.nq,)
         self.q = pin.neutral(model)
         #: incremented by every `update`; sensors use it to read their source once per cycle
         self.update_count = 0
@@ -237,13 +238,14 @@ class RobotModel:
     # ---------------------------------------------------------------- kinematics
     def update(self, q: ArrayLike) -> None:
         """Forward kinematics, joint Jacobians and frame placements at `q` (shape (nq,))."""
-        if not (isinstance(q, np.ndarray) and q.shape == (self.model.nq,) and q.dtype == float):
+        if not (type(q) is np.ndarray and q.shape == self._q_shape and q.dtype == _FLOAT):
             q = as_vector(q, self.model.nq, "q")
-        self.q = q.copy()
+        self.q = q = q.copy()
         self.update_count += 1
         #: False when q holds NaN/inf: kinematic sensors then read as undefined (state '-')
-        self.q_finite = math.isfinite(float(q.sum()))
-        pin.computeJointJacobians(self.model, self.data, self.q)
+        self.q_finite = math.isfinite(sum(q.tolist()))
+        # one pass computes every joint Jacobian; each frame Jacobian is then a cheap read
+        pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
 
     def frame_pose(self, frame: str | int) -> pin.SE3:
@@ -276,6 +278,9 @@ class RobotModel:
     def __repr__(self) -> str:
         src = self.urdf_path.name if self.urdf_path else "pinocchio.Model"
         return f"RobotModel({src}, nq={self.nq}, nv={self.nv})"
+
+
+_FLOAT = np.dtype(float)
 
 
 def _finite_or(values: np.ndarray, fill: float) -> np.ndarray:

@@ -90,7 +90,7 @@ class Potential(ABC):
     def evaluate(self, measurement: object, reference: object) -> PotentialValue:
         e = self.error(measurement, reference)
         g = self.stiffness * e
-        return PotentialValue(value=0.5 * float(e @ g), error=e, gradient=g)
+        return PotentialValue(value=0.5 * float(e.dot(g)), error=e, gradient=g)
 
     def evaluate_with_jacobian(
         self, sensor: object, measurement: object, reference: object
@@ -188,15 +188,17 @@ class PosePotential(Potential):
         return self.evaluate_with_jacobian(sensor, measurement, reference)[1]
 
     def evaluate_with_jacobian(self, sensor, measurement, reference):
+        # ndarray.dot, not @: for these 3x3..6x7 operands matmul's dispatch costs several
+        # times the arithmetic, and this runs every control cycle
         R = measurement.rotation
-        R_err = reference.rotation.T @ R  # SE3.rotation returns a copy; .T is free
+        R_err = reference.rotation.T.dot(R)  # SE3.rotation returns a copy; .T is free
         e = np.empty(6)
         e[:3] = measurement.translation - reference.translation
         e[3:] = pin.log3(R_err)
         g = self.stiffness * e
         J = sensor.jacobian()  # a fresh array from Pinocchio: safe to modify
-        J[3:] = pin.Jlog3(R_err) @ (R.T @ J[3:])
-        return PotentialValue(0.5 * float(e @ g), e, g), J
+        J[3:] = pin.Jlog3(R_err).dot(R.T).dot(J[3:])
+        return PotentialValue(0.5 * float(e.dot(g)), e, g), J
 
 
 # ------------------------------------------------------------------------ wrench

@@ -20,6 +20,7 @@ box active-set method, else comes back as a `StepResult` with `ok=False`, a `sta
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -145,6 +146,18 @@ class QPResolver:
             self._upper_dt = effector.position_upper * self._inv_dt
         self._daqp_sense = np.zeros(n, dtype=np.int32)
         self._daqp_A = np.zeros((0, n))
+        # the same limits clamped to +-_BIG: bounds built from them are what solvers accept
+        self._neg_vmax_s = np.maximum(self._neg_vmax, -_BIG)
+        self._vmax_s = np.minimum(effector.velocity_limit, _BIG)
+        self._csc_flat = self._csc_rows * n + self._csc_cols  # P.take(flat) = its upper CSC data
+        self._ones_nn = np.ones(n * n)
+        self._diag = slice(None, None, n + 1)  # P.flat[diag]: the diagonal
+        self._identity = identity(n)
+        try:
+            import daqp
+        except ImportError:
+            daqp = None
+        self._daqp_solve = None if daqp is None else daqp.solve
 
     # ---------------------------------------------------------------- public
     def step(self, controller: Controller | Compound, q: np.ndarray) -> StepResult:
@@ -160,26 +173,33 @@ class QPResolver:
                 f"controller: commands effector {controller.effector.name!r}, "
                 f"this QPResolver resolves {self.effector.name!r}"
             )
-        q = as_vector(q, self.model.nq, "q") if not _is_vec(q, self.model.nq) else q
+        model = self.model
+        q = as_vector(q, model.nq, "q") if not _is_vec(q, model.nq) else q
         try:
-            self.model.update(q)
+            model.update(q)
             command = controller.evaluate(self.dt)
         except ValueError:
             raise  # programming errors (wrong sizes, bad wrench source) surface at once
         except Exception as exc:  # noqa: BLE001 - the loop must keep running
             return self._fail(q, None, StepStatus.INVALID_COMMAND, f"controller raised {exc!r}")
-        return self.solve(command, q)
+        return self._solve(command, q, model.q_finite)  # update() just checked q
 
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
         """Velocity bounds (lower, upper), rad/s, for the next step from `q`; and a note."""
+        return self._bounds(q, self._neg_vmax, self.effector.velocity_limit)
+
+    def _bounds(self, q, neg_vmax, vmax):
         eff = self.effector
-        pos_dt = eff.positions(q) * self._inv_dt
-        lo = np.maximum(self._neg_vmax, self._lower_dt - pos_dt)
-        hi = np.minimum(eff.velocity_limit, self._upper_dt - pos_dt)
+        pos_dt = eff.positions(q)
+        pos_dt *= self._inv_dt
+        lo = self._lower_dt - pos_dt
+        np.maximum(lo, neg_vmax, out=lo)
+        hi = self._upper_dt - pos_dt
+        np.minimum(hi, vmax, out=hi)
         note = ""
-        bad = lo > hi
-        if bad.any():
-            pos, vmax = eff.positions(q), eff.velocity_limit
+        if any(map(operator.gt, lo.tolist(), hi.tolist())):
+            bad = lo > hi
+            pos = eff.positions(q)
             # already further outside a limit than one step can fix: go back at full speed
             above = bad & (pos > eff.position_upper)
             below = bad & ~above
@@ -191,9 +211,12 @@ class QPResolver:
 
     def solve(self, command: ControlCommand, q: np.ndarray) -> StepResult:
         """Resolve an already evaluated `command` at configuration `q`."""
+        return self._solve(command, q, all_finite(q))
+
+    def _solve(self, command: ControlCommand, q: np.ndarray, q_finite: bool) -> StepResult:
         n = self._n
         dq_cmd = command.dq
-        if not all_finite(q):
+        if not q_finite:
             positions = self.effector.positions(q)
             names = self.effector.joint_names
             bad = [names[i] for i in np.flatnonzero(~np.isfinite(positions))]
@@ -203,11 +226,13 @@ class QPResolver:
         if dq_cmd.shape != (n,) or not all_finite(dq_cmd):
             reason = "command is not a finite vector"
             return self._fail(q, command, StepStatus.INVALID_COMMAND, reason)
-        lo, hi, note = self.bounds(q)
-        if self.skip_feasible and (dq_cmd >= lo).all() and (dq_cmd <= hi).all():
+        # bounds clamped to +-_BIG (solvers want finite numbers; nothing moves at 1e20 rad/s)
+        lo, hi, note = self._bounds(q, self._neg_vmax_s, self._vmax_s)
+        feasible = _within(dq_cmd, lo, hi)
+        if self.skip_feasible and feasible:
             return self._ok(q, command, dq_cmd.copy(), note, solved=False)
         P, c = self._objective(command)
-        if not math.isfinite(float(P.sum()) + float(c.sum())):
+        if not math.isfinite(float(self._ones_nn.dot(P.ravel())) + sum(c.tolist())):
             return self._fail(q, command, StepStatus.INVALID_COMMAND, "non-finite QP objective")
         try:
             x, status = self._solve_qp(P, c, lo, hi)
@@ -222,6 +247,10 @@ class QPResolver:
                 return self._fail(q, command, kind, f"{self.solver}: {status}")
             note = f"{note}; " if note else ""
             note += f"{self.solver}: {status}; solved by the box active-set fallback"
+        if feasible:
+            # the unconstrained optimum (every level exact) is feasible, hence optimal: no
+            # priority refinement, and no clipping (it is inside every bound already)
+            return self._ok(q, command, dq_cmd.copy(), note, solved=True)
         strict = _lexicographic_on_active_set(command.levels, dq_cmd, lo, hi, x)
         if strict is dq_cmd:
             x = strict
@@ -240,44 +269,44 @@ class QPResolver:
     # ---------------------------------------------------------------- internals
     def _objective(self, command: ControlCommand) -> tuple[np.ndarray, np.ndarray]:
         w = 1.0
-        P = None
+        P = None  # sum of w A^T A over non-identity levels
         c = None
-        eye = identity(self._n)
+        diag = 0.0  # weight added to P's diagonal (identity levels, the last level)
+        eye = self._identity
         for A, b in command.levels:
             if A is eye:  # joint-space rows (posture, limits): A^T A = I
-                if P is None:
-                    P, c = eye * w, -w * b
-                else:
-                    P.flat[:: self._n + 1] += w
-                    c -= w * b
+                diag += w
+                c = b * -w if c is None else _sub_scaled(c, w, b)
             elif A.shape[0]:
-                wAt = w * A.T
+                At = A.T
                 if P is None:
-                    P, c = wAt @ A, -(wAt @ b)
+                    P = At.dot(A)
+                    if w != 1.0:
+                        P *= w
+                    c = At.dot(b)
+                    c *= -w
                 else:
-                    P += wAt @ A
-                    c -= wAt @ b
+                    P += w * At.dot(A)
+                    c = _sub_scaled(c, w, At.dot(b))
             w *= self.level_ratio
         # the full command is the last, weakest level (it fixes what the levels leave free),
         # plus the regularisation, both pulling towards dq_cmd
         w_last = w + self.regularization
+        diag += w_last
+        c = command.dq * -w_last if c is None else _sub_scaled(c, w_last, command.dq)
         if P is None:
-            P, c = self._eye * w_last, -w_last * command.dq
+            P = self._eye * diag
         else:
-            P += self._eye * w_last
-            c -= w_last * command.dq
+            P.flat[self._diag] += diag
         return P, c
 
-    def _solve_qp(self, P, c, lo, hi):
-        lo_s = np.maximum(lo, -_BIG)  # solvers want finite bounds
-        hi_s = np.minimum(hi, _BIG)
+    def _solve_qp(self, P, c, lo_s, hi_s):
+        """Solve with bounds already finite (clamped to +-_BIG, see `_bounds`)."""
         if self.solver == "osqp" and self.persistent:
             return self._solve_osqp(P, c, lo_s, hi_s)
         if self.solver == "daqp" and self.persistent:
-            import daqp
-
             # sense 0: every bound is a plain inequality (daqp leaves the array unchanged)
-            x, _, flag, _ = daqp.solve(P, c, self._daqp_A, hi_s, lo_s, self._daqp_sense)
+            x, _, flag, _ = self._daqp_solve(P, c, self._daqp_A, hi_s, lo_s, self._daqp_sense)
             if flag < 1:
                 return None, f"daqp exit flag {flag}"
             return np.asarray(x), "solved"
@@ -289,7 +318,7 @@ class QPResolver:
     def _solve_osqp(self, P, c, lo, hi):
         import osqp
 
-        Px = P[self._csc_rows, self._csc_cols]
+        Px = P.take(self._csc_flat)
         if self._osqp is None:
             n = self._n
             # build the dense upper-triangle pattern with ones, so that zeros in today's P
@@ -327,10 +356,14 @@ class QPResolver:
         return np.array(x, dtype=float), "solved"
 
     def _ok(self, q, command, dq, note, solved):
-        dt = self.dt
-        q_next = self.effector.apply(q, dq, dt)
+        eff = self.effector
+        delta_q = dq * self.dt
+        if eff._additive:
+            q_next = eff._advance(np.array(q, dtype=float), delta_q)
+        else:
+            q_next = eff.apply(q, dq, self.dt)
         self._last_q = q_next
-        return StepResult(True, StepStatus.OK, note, dq, dq * dt, q_next, command, solved)
+        return StepResult(True, StepStatus.OK, note, dq, delta_q, q_next, command, solved)
 
     def _fail(self, q, command, status, reason):
         n = self._n
@@ -341,7 +374,23 @@ class QPResolver:
 
 
 def _is_vec(q, n) -> bool:
-    return isinstance(q, np.ndarray) and q.shape == (n,) and q.dtype == float
+    return type(q) is np.ndarray and q.shape == (n,) and q.dtype == _FLOAT
+
+
+_FLOAT = np.dtype(float)
+
+
+def _within(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """lo <= x <= hi elementwise (False where anything is NaN); in Python, which at n ~ 7
+    costs a fraction of numpy's comparisons plus reductions."""
+    xs = x.tolist()
+    return all(map(operator.ge, xs, lo.tolist())) and all(map(operator.le, xs, hi.tolist()))
+
+
+def _sub_scaled(c: np.ndarray, w: float, b: np.ndarray) -> np.ndarray:
+    """c - w b (c updated in place when w b is a fresh array; c is always this module's)."""
+    c -= b * w
+    return c
 
 
 def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-5):
@@ -352,7 +401,7 @@ def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-5):
     free joint that then leaves its box is fixed at the bound it crosses and the levels are
     solved again. Returns None if no feasible point is found that way.
     """
-    if (dq_cmd >= lo).all() and (dq_cmd <= hi).all():
+    if _within(dq_cmd, lo, hi):
         # the unconstrained optimum (every level exact) is feasible, hence optimal
         return dq_cmd
     at_lo = x <= lo + tol

@@ -32,8 +32,14 @@ def as_rotation(value: ArrayLike, field: str, copy: bool = True) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (3, 3):
         raise ValueError(f"{field}: expected a 3x3 rotation matrix, got shape {arr.shape}")
+    gap = arr.T.dot(arr)
+    gap -= _I3
+    flat = gap.ravel()
+    # fast accept: a Frobenius norm <= 1e-6 bounds every entry; NaN fails the comparison
+    if flat.dot(flat) <= 1e-12 and _det3(arr) > 0:
+        return arr.copy() if copy else arr
     # one test covers NaN/inf too: a comparison with NaN is False
-    if not (float(np.abs(arr.T @ arr - _I3).max()) <= 1e-6 and _det3(arr) > 0):
+    if not (float(np.abs(gap).max()) <= 1e-6 and _det3(arr) > 0):
         if not math.isfinite(float(arr.sum())):
             raise ValueError(f"{field}: rotation must be finite")
         raise ValueError(f"{field}: matrix is not a rotation (R^T R != I or det < 0)")
