@@ -73,6 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--online", action="store_true",
                      help="run the online pRCBHT verifier in the loop: print its verdict when "
                           "it changes, write R_Verdict.dat (one line per control period)")
+    run.add_argument("--recover", action="store_true",
+                     help="diagnose a failed attempt and retry it with a corrected approach "
+                     "target (pivot.recovery; writes DIR/attempt_<k>/ and DIR/recovery.json)")
+    run.add_argument("--max-retries", type=int, default=2, metavar="N",
+                     help="with --recover: at most N retries (default 2)")
+    run.add_argument("--diagnoser", type=Path, metavar="M",
+                     help="with --recover: diagnoser JSON (default: the bundled one)")
     run.add_argument("--online-abort", choices=("Rotation", "Snap", "Mating", "any"),
                      metavar="STATE", help="with --online: abort the trial as soon as the "
                      "verifier says STATE (Rotation, Snap, Mating or any) failed")
@@ -205,6 +212,10 @@ def run_command(args: argparse.Namespace) -> int:
         profile=args.profile, plot=True, gui=args.gui,
         gif_path=(out / "run.gif") if args.video else None,
     )
+    if args.recover:
+        from pivot.recovery import recover_command
+
+        return recover_command(args, config)
     hook, guards = None, []
     if args.online or args.online_abort:
         from pivot.automaton import Guard

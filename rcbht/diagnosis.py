@@ -586,6 +586,7 @@ class DeviationDiagnoser:
             with os.fdopen(fd, "w") as fh:
                 json.dump(self.to_json(), fh, indent=1)
                 fh.write("\n")
+            os.chmod(tmp, 0o644)  # mkstemp's 0600 is not meant for a model file
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
