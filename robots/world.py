@@ -29,11 +29,21 @@ resolved by the next steps; `AssemblyState.penetration_m` counts loaded points o
 Sensor samples at the control rate are the mean over the period's physics steps; the
 physics-rate stream of the last period is `wrench_sensor_physics_rate()`.
 
-Speed (benchmarks/sim_speed.py, one core, CPU time): ~5-10x real time at 1 kHz on the shared
-dev machine (0.45-0.66 of snap-sim's own 4-hook scene run in the same process), ~23x with
-WorldConfig(physics_hz=500, control_hz=100, solver_iterations=20) and 60 g hooks. In contact
-the solver always uses all 50 iterations (a rigid kinematic hand on a friction seat is
-statically indeterminate); that is where the time goes.
+Speed (benchmarks/sim_speed.py, one core, CPU time): ~8-10x real time at 1 kHz on the shared,
+loaded dev machine (load average ~9 on 2 cores; 0.6-0.75 of snap-sim's own 4-hook scene run in
+the same process), ~21-28x with WorldConfig(physics_hz=500, control_hz=100,
+solver_iterations=20) and 60 g hooks. The springs run inside PyBullet (pdControlPlugin) and
+the per-step Python is ~20 us. Where the rest goes: a free-air step costs ~35 us, a seated one
+~120 us, because once the cover is pressed onto the seat the solver always uses all 50
+iterations (remaining residual ~1e-3 at the 80 N hold, 1e-6 at 13 N; threshold 1e-6). The
+cause is that the seated clamp is statically indeterminate: the kinematic hand constraint
+locks the 5 non-axial DoF of the flange/part, and the 8 seat contacts (with friction) resist
+the same DoF, so the split of lateral force and moment between hand and seat has no unique
+solution and PGS never settles (measured: frictionless, hard contacts, no hook rows: still 50
+iterations; a 100 kg hand base moves the seated Fx from -1.5 to -7.2 N). snap-sim's scene
+converges in 3-4 because its 13 N seated load sits on a single contact point (a stable vertex
+of the same indeterminate problem). Fewer iterations change those indeterminate components
+(seated Fx, Mx, My), so the default stays at 50.
 
 Wrench sign convention (pivot.md 4.3): the wrench *exerted on the robot* (the sensor's parent
 side) by the hand and everything touching it: the environment's contact reaction plus the
@@ -77,6 +87,7 @@ from robots.sensor import WrenchPipeline
 from robots.transforms import Pose
 
 _PIVOT_IIR = (0.018299, 0.054897, 0.92681)  # pivot.md 4.5, as coded (first-order)
+_PD_FORCE_CAP = 1e9   # N: the plugin clamps its PD force; the springs are unclamped
 
 
 @dataclass
@@ -169,6 +180,7 @@ class SnapWorld:
         self.tray_pose_world = Pose(np.eye(3), hiro.FEMALE_FRAME_IN_WAIST)
         """Pose of the tray frame F in W (R = I)."""
         self.cid: int | None = None
+        self._pd_plugin: int | None = None     # pdControlPlugin id on this connection
         self._seed = 0
         try:
             self.reset(0)
@@ -291,6 +303,8 @@ class SnapWorld:
                                       physicsClientId=cid)
         p.changeConstraint(self.con, maxForce=c.constraint_max_force_N, physicsClientId=cid)
         self._spring_joints = self.wrist_joints + self.hook_joints
+        self._con_pose: tuple[list, list] | None = None   # last pose sent to the constraint
+        self._pd_springs = self._install_pd_springs()
         self._raw_rows: list = [(0.0,) * 6] * self.n_sub
         # PyBullet reports a joint's reaction moment about the child link's CoM (its inertial
         # frame), in the child link's axes (measured: test_free_hanging_tool_reads_its_weight)
@@ -318,6 +332,29 @@ class SnapWorld:
         self.steps = 0
         self._gt: AssemblyState | None = None
         self._recorder = None
+
+    def _install_pd_springs(self) -> bool:
+        """Hand the explicit springs (-k q - c qdot) to PyBullet's built-in pdControlPlugin,
+        which evaluates them in C++ before every physics step, from the same joint state and
+        with the same arithmetic as the Python loop did (same bits, measured). That removes
+        the per-step Python read-compute-write of the springs (~25 us of a ~75 us step).
+        False (springs stay in Python) if the plugin is unavailable or the hooks are motors."""
+        cid = self.cid
+        if not self._explicit:
+            return False
+        if self._pd_plugin is None:
+            self._pd_plugin = p.loadPlugin("pdControlPlugin", physicsClientId=cid)
+        if self._pd_plugin < 0:
+            return False
+        nw, nh = len(self.wrist_joints), len(self.hook_joints)
+        gains_p = list(self.k_wrist) + [self.k_hook] * nh
+        gains_d = list(self.c_wrist) + [self.c_hook] * nh
+        p.setJointMotorControlArray(self.hand, self._spring_joints, p.PD_CONTROL,
+                                    targetPositions=[0.0] * (nw + nh),
+                                    targetVelocities=[0.0] * (nw + nh),
+                                    positionGains=gains_p, velocityGains=gains_d,
+                                    forces=[_PD_FORCE_CAP] * (nw + nh), physicsClientId=cid)
+        return True
 
     # ------------------------------------------------------------------ helpers
     def _joint_names(self, body: int) -> dict[str, int]:
@@ -447,7 +484,17 @@ class SnapWorld:
         sensor = self.sensor_joint
         con = self.con
         raw = []
-        for i in range(self.n_sub):
+        if self._pd_springs:    # springs applied by the plugin inside stepSimulation
+            held = not moving and self._con_pose == (pivots[0], quats[0])
+            for i in range(self.n_sub):
+                if not held:    # an unchanged constraint pose need not be sent again
+                    p.changeConstraint(con, jointChildPivot=pivots[i],
+                                       jointChildFrameOrientation=quats[i], maxForce=maxf,
+                                       physicsClientId=cid)
+                p.stepSimulation(physicsClientId=cid)
+                raw.append(p.getJointState(hand, sensor, physicsClientId=cid)[2])
+            self._con_pose = (pivots[-1], quats[-1])
+        for i in range(0 if self._pd_springs else self.n_sub):
             p.changeConstraint(con, jointChildPivot=pivots[i], jointChildFrameOrientation=quats[i],
                                maxForce=maxf, physicsClientId=cid)
             st = p.getJointStates(hand, spring, physicsClientId=cid)
@@ -481,8 +528,15 @@ class SnapWorld:
         R, pv = self._R_sm, self._p_sm
         w_m = np.asarray(w_m, dtype=float)
         f = -(w_m[..., :3] @ R.T)
-        m = -(w_m[..., 3:] @ R.T) + np.cross(pv, f)
-        return np.concatenate([f, m], axis=-1)
+        # p x f written out (np.cross costs more than the rest of this function; same bits)
+        fx, fy, fz = f[..., 0], f[..., 1], f[..., 2]
+        out = np.empty(w_m.shape)
+        out[..., :3] = f
+        out[..., 3] = pv[1] * fz - pv[2] * fy
+        out[..., 4] = pv[2] * fx - pv[0] * fz
+        out[..., 5] = pv[0] * fy - pv[1] * fx
+        out[..., 3:] -= w_m[..., 3:] @ R.T
+        return out
 
     def step(self, q_target_rad: Sequence[float] | None = None, *,
              qd_target_rad_s: Sequence[float] | None = None) -> None:
