@@ -2,6 +2,8 @@
 
 Kinematics come from our HIRO URDF through ``controlbasis`` (right arm only; chest, head and
 left arm locked at the authors' posture). The physics world is ``robots``' PyBullet world.
+:class:`ArmSnapWorld` is the same cell with another arm's kinematics (any ``controlbasis``
+model, e.g. example-robot-data's Panda) holding the hand.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
+import pinocchio as pin
 
 from controlbasis.effector import Effector
 from controlbasis.model import RobotModel
@@ -138,3 +141,118 @@ class HiroSnapWorld:
         if self._w is not None:
             self._w.close()
             self._w = None
+
+
+class ArmSnapWorld(HiroSnapWorld):
+    """The same snap cell with another arm holding the hand: the hand chain of ``robots``
+    (wrist compliance, sensor, male part) follows ``model``'s frame ``sensor_frame`` (the hand
+    base, the role of HIRO's RARM_LINK5; the sensor frame at rest) from the arm's forward
+    kinematics; tray, table, parts, springs, sensor and ground truth are unchanged.
+
+    ``model`` must also define ``tool_frame`` (the TCP) and place its base in the cell's world
+    frame W (tray frame F at ``robots.hiro.FEMALE_FRAME_IN_WAIST``). The arm is commanded by
+    angle (``arm``'s joints, rad), servoed under ``arm``'s position and velocity limits.
+
+    ``robots.world.SnapWorld`` simulates HIRO's joint vector; the arm's angles ride in its
+    first ``arm.size`` slots and its one kinematic method is answered by the arm's model. The
+    HIRO body (loaded only for pictures) is not drawn.
+    """
+
+    def __init__(self, model: RobotModel, arm: Effector, gui: bool = False,
+                 parts: object | None = None, lateral_compliance: bool | None = None,
+                 sensor_frame: str = SENSOR_FRAME, tool_frame: str = TOOL_FRAME,
+                 **world_settings):
+        from robots.hiro import JOINT_NAMES
+
+        if arm.size > len(JOINT_NAMES):
+            raise ValueError(f"arm: at most {len(JOINT_NAMES)} joints, got {arm.size}")
+        for frame in (sensor_frame, tool_frame):
+            model.frame_id(frame)  # raises naming an unknown frame
+        super().__init__(gui=gui, parts=parts, lateral_compliance=lateral_compliance,
+                         **world_settings)
+        self.model, self.arm = model, arm
+        self.sensor_frame, self.tool_frame = sensor_frame, tool_frame
+        # own kinematics data: the trial's model (and its sensors' update count) stays untouched
+        self._fk_data = model.model.createData()
+        self._fk_q = np.array(model.q, float)
+        self._fk_qidx = np.asarray(arm.q_indices, int)
+        self._fk_frame = model.frame_id(sensor_frame)
+
+    def _joint_vector(self, q_arm_rad: np.ndarray, base: np.ndarray) -> np.ndarray:
+        q = np.array(base, float)
+        q[: self.arm.size] = np.asarray(q_arm_rad, float)
+        return q
+
+    def reset(self, seed: int, q_arm_rad: np.ndarray) -> None:
+        from robots.hiro import Q_INIT
+
+        q_all = self._joint_vector(q_arm_rad, Q_INIT)
+        if self._w is None:
+            world_cls, config_cls = _arm_world_classes()
+            mount = None
+            if self.lateral_compliance:
+                from robots.parts import HandMount
+
+                mount = HandMount(lateral_compliance=True)
+            config = config_cls(q_init=q_all, gui=self.gui, **self.settings)
+            config.arm_limits = (self.arm.position_lower, self.arm.position_upper)
+            self._w = world_cls(self, parts=self.parts, config=config, mount=mount)
+        self._w.config.q_init = q_all
+        self._w.reset(seed)
+
+    def step(self, q_arm_rad: np.ndarray) -> None:
+        self._w.step(self._joint_vector(q_arm_rad, self._w.joint_positions()))
+
+    def hand_base_pose(self, q_arm_rad: np.ndarray):
+        """Pose (``robots.transforms.Pose``) in W of the hand base at the arm angles, rad."""
+        from robots.transforms import Pose
+
+        self._fk_q[self._fk_qidx] = np.asarray(q_arm_rad, float)[: self.arm.size]
+        pin.framesForwardKinematics(self.model.model, self._fk_data, self._fk_q)
+        M = self._fk_data.oMf[self._fk_frame]
+        return Pose(M.rotation.copy(), M.translation.copy())
+
+
+@cache
+def _arm_world_classes():
+    """(SnapWorld subclass, WorldConfig subclass) for :class:`ArmSnapWorld` (robots is
+    imported lazily, as everywhere in this module)."""
+    from robots.hiro import Q_INIT
+    from robots.world import SnapWorld, WorldConfig
+
+    class _ArmWorldConfig(WorldConfig):
+        arm_limits: tuple[np.ndarray, np.ndarray] | None = None
+
+        def validate(self) -> None:
+            # the arm's slots against the arm's limits, everything else as robots checks it
+            q = np.asarray(self.q_init, float)
+            if self.arm_limits is not None:
+                lo, hi = self.arm_limits
+                n = len(lo)
+                bad = np.where(~np.isfinite(q[:n]) | (q[:n] < lo - 1e-9) | (q[:n] > hi + 1e-9))[0]
+                if len(bad):
+                    k = int(bad[0])
+                    raise ValueError(f"q_init: arm joint {k} = {q[k]:.4g} rad is outside its "
+                                     f"limits [{lo[k]:.4g}, {hi[k]:.4g}]")
+                self.q_init = np.array(Q_INIT, float)
+            try:
+                super().validate()
+            finally:
+                self.q_init = q
+
+    class _ArmSnapWorld(SnapWorld):
+        def __init__(self, cell: ArmSnapWorld, **kwargs):
+            self._cell = cell
+            super().__init__(**kwargs)
+            n = cell.arm.size
+            self.q_lower[:n] = cell.arm.position_lower
+            self.q_upper[:n] = cell.arm.position_upper
+            self.v_max[:n] = cell.arm.velocity_limit * self.config.joint_speed_scale
+
+        def _fk_l5(self, q: np.ndarray):
+            return self._cell.hand_base_pose(q)
+
+        def _load_robot_body(self) -> None:  # the HIRO body is not this cell's robot
+            pass
+
+    return _ArmSnapWorld, _ArmWorldConfig

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import pytest
@@ -28,14 +29,20 @@ def test_annular_snap_example_succeeds(tmp_path, capsys):
     assert (tmp_path / "annular" / "R_Torques.dat").is_file()
 
 
-@pytest.mark.slow
-def test_panda_runs_the_pivot_templates(capsys):
-    """The Panda (example-robot-data) runs the same automaton and templates: it reaches the
-    start pose by the QP pose controller, makes contact (Fx_S > 9 N) and pivots until the
-    near hooks load (My_S > 0.6 N m). Known limit, reported: with the HIRO gains its Snap
-    does not complete (the outcome line is the ground truth, checked here as printed)."""
+def test_panda_snap_example_succeeds(tmp_path, capsys):
+    """example-robot-data's Panda runs the same automaton, templates, references and
+    thresholds (its own gains, the ``panda`` profile) and snaps the cover: all four hooks
+    engaged (simulator ground truth), every Pivot state entered in order, logs written."""
     mod = _load("panda_snap")
-    code = mod.main([])
+    out_dir = tmp_path / "panda"
+    assert mod.main(["--out", str(out_dir)]) == 0
     out = capsys.readouterr().out
-    assert "('Approach', 0.0), ('Rotation'" in out and "('Snap'" in out
-    assert ("SUCCESS" in out) == (code == 0)
+    assert "outcome (ground truth): SUCCESS" in out
+    assert "hooks engaged 4/4" in out
+    meta = json.loads((out_dir / "trial.json").read_text())
+    assert meta["outcome"] == "success" and meta["failed_state"] is None
+    assert meta["ground_truth"]["engaged"] is True
+    assert meta["profile"] == "panda"
+    times = meta["state_times_s"]
+    assert sorted(times, key=times.get) == ["Approach", "Rotation", "Snap", "Mating"]
+    assert len(meta["profile_parameters"]["initial_posture"]) == 7  # the Panda's joints
