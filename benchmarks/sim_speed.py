@@ -12,8 +12,17 @@ other jobs sharing the machine (the dev machine is shared; wall time is reported
 
 Prints one JSON line: steps_per_s (physics steps per CPU second), realtime_factor (simulated
 s per CPU s), the same for the contact phase, the settings, the wall-clock factor, the fast
-500 Hz / 20-iteration setting of snap-sim.md 9.5, and snap-sim's own scene run as a peer in
-the same process (its ratio says how much of the gap is the machine's load).
+500 Hz / 20-iteration setting of snap-sim.md 9.5, snap-sim's own scene run as a peer in
+the same process (its ratio says how much of the gap is the machine's load), and the solver's
+effort from one untimed run (mean PGS iterations per step in free air and in contact, and the
+seated residual).
+
+Measured (one core, CPU time, shared machine at load average 7-9): 7-9x real time at 1 kHz,
+21-28x in the 500 Hz setting. The 1 kHz gap to 20x is the seated hold: with the cover pressed
+on the seat the solver runs all 50 iterations (residual 1e-3-1e-2, threshold 1e-6), since the
+kinematic hand and the seat contacts resist the same five degrees of freedom and the split
+between them is statically indeterminate (robots/world.py docstring); a seated step costs
+~3.5x a free-air one.
 """
 
 from __future__ import annotations
@@ -75,6 +84,37 @@ def time_world(world: SnapWorld, path: list, k_contact: int, repeats: int) -> tu
     return best_total, best_contact, engaged
 
 
+def solver_effort(world: SnapWorld, path: list, k_contact: int) -> dict[str, float]:
+    """One untimed run with PyBullet's solver analytics: mean PGS iterations per physics step
+    before contact and in contact, and the median remaining residual over the seated hold's
+    last 0.2 s (the solver stops below WorldConfig.solver_residual_threshold). The world
+    calls pybullet.stepSimulation itself, so the module function is wrapped for this run."""
+    import pybullet as pb
+    world.reset(0)
+    pb.setPhysicsEngineParameter(reportSolverAnalytics=1, physicsClientId=world.cid)
+    step, rows = pb.stepSimulation, []
+
+    def step_logged(physicsClientId: int = 0):  # noqa: N803 (PyBullet's keyword)
+        out = step(physicsClientId=physicsClientId)
+        rows.append((sum(i["numIterationsUsed"] for i in out),
+                     max([i["remainingResidual"] for i in out] or [0.0])))
+        return out
+
+    pb.stepSimulation = step_logged
+    try:
+        for q in path:
+            world.step(q)
+    finally:
+        pb.stepSimulation = step
+        pb.setPhysicsEngineParameter(reportSolverAnalytics=0, physicsClientId=world.cid)
+    it = np.array([r[0] for r in rows], float)
+    k = k_contact * world.n_sub
+    tail = int(round(0.2 * world.config.physics_hz))
+    return {"free_air_mean_solver_iterations": round(float(it[:k].mean()), 1),
+            "contact_phase_mean_solver_iterations": round(float(it[k:].mean()), 1),
+            "seated_median_residual": float(f"{np.median([r[1] for r in rows[-tail:]]):.2g}")}
+
+
 def snapsim_reference(repeats: int) -> float | None:
     """Steps/s of snap-sim.md's own 4-hook scene (`snapscene.py`, 1 kHz, 50 iterations), run in
     this process as a peer: it tells how loaded the machine is (snap-sim measured 17.6 k
@@ -120,6 +160,7 @@ def main() -> None:
         best_total, best_contact = min(best_total, total), min(best_contact, contact)
         r = snapsim_reference(1)
         ref = r if ref is None or (r is not None and r > ref) else ref
+    effort = solver_effort(world, path, k_contact)
     w0 = time.perf_counter()
     for q in path:
         world.step(q)
@@ -142,7 +183,7 @@ def main() -> None:
         "physics_hz": world.config.physics_hz, "control_hz": world.config.control_hz,
         "solver_iterations": world.config.solver_iterations, "simulated_s": round(sim_s, 3),
         "contact_s": round(sim_contact, 3), "engaged": engaged, "repeats": args.repeats,
-        "wall_realtime_factor": round(sim_s / wall, 2),
+        "wall_realtime_factor": round(sim_s / wall, 2), **effort,
         "fast_500hz_20it_realtime_factor": round(fast_sim / fast_total, 2),
         "fast_engaged": fast_engaged,
         "snapsim_reference_steps_per_s": None if ref is None else round(ref, 1),
