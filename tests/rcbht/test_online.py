@@ -31,10 +31,10 @@ def model():
     return load_bundled()
 
 
-def assert_equal_to_batch(trial, model) -> None:
+def assert_equal_to_batch(trial, model, **verifier_kw) -> None:
     batch_trace = model.trace(trial)
     batch = model.judge(batch_trace)
-    result = replay(trial, model)
+    result = replay(trial, model, **verifier_kw)
     online = result.final
     assert online["verdict"] == batch["verdict"], trial.name
     assert online["failed_state"] == batch["failed_state"], trial.name
@@ -84,7 +84,9 @@ def test_all_shared_trials_equal_batch(shared_data, model):
             model.predict(trial)
         except Exception:  # noqa: BLE001 - unreadable or rejected by the batch: not comparable
             continue
-        assert_equal_to_batch(trial, model)
+        # fewer live re-derivations than the default (24) keep this under the CI budget; the
+        # end result does not depend on it (the default is checked on the trials above)
+        assert_equal_to_batch(trial, model, derive_every=96)
         checked += 1
     assert checked >= 200
 
