@@ -17,8 +17,8 @@ the same process (its ratio says how much of the gap is the machine's load), and
 effort from one untimed run (mean PGS iterations per step in free air and in contact, and the
 seated residual).
 
-Measured (one core, CPU time, shared machine at load average 7-9): 7-9x real time at 1 kHz,
-21-28x in the 500 Hz setting. The 1 kHz gap to 20x is the seated hold: with the cover pressed
+Measured (one core, CPU time, shared machine at load average 5-9): 7-10x real time at 1 kHz,
+21-30x in the 500 Hz setting. The 1 kHz gap to 20x is the seated hold: with the cover pressed
 on the seat the solver runs all 50 iterations (residual 1e-3-1e-2, threshold 1e-6), since the
 kinematic hand and the seat contacts resist the same five degrees of freedom and the split
 between them is statically indeterminate (robots/world.py docstring); a seated step costs
