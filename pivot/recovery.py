@@ -179,7 +179,7 @@ def run_with_recovery(config: TrialConfig, diagnoser: Any, policy: RecoveryPolic
         att = Attempt(k, correction, result, failed)
         out.attempts.append(att)
         if not failed:
-            att.decision, att.reason = "stop", "verified success"
+            att.decision, att.reason = "stop", "no failure sensed (settled, pRCBHT success)"
         elif result.abort_reason and "wrench" in result.abort_reason \
                 and not policy.retry_after_force_abort and k > 0:
             att.decision, att.reason = "abort", f"retry hit the force limit: {result.abort_reason}"
