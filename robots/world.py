@@ -29,21 +29,24 @@ resolved by the next steps; `AssemblyState.penetration_m` counts loaded points o
 Sensor samples at the control rate are the mean over the period's physics steps; the
 physics-rate stream of the last period is `wrench_sensor_physics_rate()`.
 
-Speed (benchmarks/sim_speed.py, one core, CPU time): ~8-10x real time at 1 kHz on the shared,
-loaded dev machine (load average ~9 on 2 cores; 0.6-0.75 of snap-sim's own 4-hook scene run in
-the same process), ~21-28x with WorldConfig(physics_hz=500, control_hz=100,
+Speed (benchmarks/sim_speed.py, one core, CPU time): ~7-10x real time at 1 kHz on the shared,
+loaded dev machine (load average 5-9 on 2 cores; 0.56-0.75 of snap-sim's own 4-hook scene run
+in the same process), ~21-30x with WorldConfig(physics_hz=500, control_hz=100,
 solver_iterations=20) and 60 g hooks. The springs run inside PyBullet (pdControlPlugin) and
-the per-step Python is ~20 us. Where the rest goes: a free-air step costs ~35 us, a seated one
-~120 us, because once the cover is pressed onto the seat the solver always uses all 50
-iterations (remaining residual ~1e-3 at the 80 N hold, 1e-6 at 13 N; threshold 1e-6). The
-cause is that the seated clamp is statically indeterminate: the kinematic hand constraint
-locks the 5 non-axial DoF of the flange/part, and the 8 seat contacts (with friction) resist
-the same DoF, so the split of lateral force and moment between hand and seat has no unique
-solution and PGS never settles (measured: frictionless, hard contacts, no hook rows: still 50
-iterations; a 100 kg hand base moves the seated Fx from -1.5 to -7.2 N). snap-sim's scene
-converges in 3-4 because its 13 N seated load sits on a single contact point (a stable vertex
-of the same indeterminate problem). Fewer iterations change those indeterminate components
-(seated Fx, Mx, My), so the default stays at 50.
+the per-step Python is ~20 us. Where the rest goes: a free-air step costs ~35 us, a seated
+one ~120-170 us (loaded machine): ~2/3 of it is setting up the 24 seat contact rows through the
+hand multibody (a seated step with 10 iterations still costs 110 us), the rest is iterations:
+once the cover is pressed onto the seat the solver always uses all 50 (remaining residual
+1e-3-1e-2 at the 80 N hold, ~1e-6 at 13 N; threshold 1e-6). The cause is that the seated
+clamp is statically indeterminate: the kinematic hand constraint locks the 5 non-axial DoF of
+the flange/part, and the 8 seat contacts (with friction) resist the same DoF, so the split of
+lateral force and moment between hand and seat has no unique solution and PGS never settles
+(measured: frictionless, hard contacts, no hook rows: still 50 iterations; a 100 kg hand base
+moves the seated Fx from -1.5 to -7.2 N). snap-sim's scene converges in 3-4 because its 13 N
+seated load sits on a single contact point (a stable vertex of the same indeterminate
+problem). Fewer iterations change those indeterminate components and the click (20
+iterations: seated Fy -0.9 -> +4.6 N, click 48 -> 36 N, peak -1.5 %; and only ~10 % faster),
+so the default stays at 50.
 
 Wrench sign convention (pivot.md 4.3): the wrench *exerted on the robot* (the sensor's parent
 side) by the hand and everything touching it: the environment's contact reaction plus the
