@@ -68,6 +68,7 @@ class SweepReport:
     brier: float
     failed_state_accuracy: float | None
     confusion: dict[str, dict[str, int]]
+    threshold: float
     test_fraction: float
     seed: int
     files: dict[str, str] = field(default_factory=dict)
@@ -167,6 +168,7 @@ def evaluate_sweep(
         balanced_accuracy=balanced_accuracy(said, truth),
         brier=brier_score([v.p_success for v in verdicts], truth),
         failed_state_accuracy=failed_state_accuracy(verdicts), confusion=confusion,
+        threshold=float(getattr(model, "threshold_", model.threshold)),
         test_fraction=test_fraction, seed=seed, verdicts=verdicts)
 
     out = Path(out_dir) if out_dir is not None else sweep_dir / "report"
@@ -295,6 +297,7 @@ def format_report(report: SweepReport) -> str:
         f"  accuracy           {report.accuracy:.3f}",
         f"  balanced accuracy  {report.balanced_accuracy:.3f}",
         f"  Brier score        {report.brier:.4f}",
+        f"  (verdict: success iff P(success) >= {report.threshold:.3f}, learned in training)",
         f"  failed state named {fsa}",
         "  confusion (rows: ground truth, columns: verdict)",
         "             success failure",
