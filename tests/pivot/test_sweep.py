@@ -147,6 +147,9 @@ def test_manifest_and_logs_identical_whatever_the_workers(tmp_path):
     assert {r["outcome"] for r in rows} == {"success", "failure"}
     wall = manifest_rows(tmp_path / "w1", drop=())
     assert all(float(r["wall_s"]) >= 0 for r in wall)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "w1" / MANIFEST_NAME).stat().st_mode & 0o777 == 0o666 & ~umask
     labels = (tmp_path / "w1" / LABELS_NAME).read_text().splitlines()
     assert labels[0] == "trial_id,label" and len(labels) == 9
 
