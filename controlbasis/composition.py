@@ -69,15 +69,16 @@ class Compound:
             projected = sub.dq - U.T.dot(U.dot(sub.dq)) if U.shape[0] else sub.dq
         dq = dom.dq + projected  # finite: members never emit NaN
         eye = self._identity
-        levels = dom.levels + [(A, dq.copy() if A is eye else A.dot(dq)) for A, _ in sub.levels]
+        # joint-space rows keep dq itself (nothing downstream writes into level targets)
+        levels = dom.levels + [(A, dq if A is eye else A.dot(dq)) for A, _ in sub.levels]
         states = {**dom.states, **sub.states}
         return ControlCommand(
-            dq=dq,
-            state="".join(states.values()),
-            states=states,
-            task_rows=lambda: np.vstack([dom.task_rows, sub.task_rows]),
-            update_rows=lambda: _extend_basis(dom.update_rows, projected, dom.dq),
-            levels=levels,
+            dq,
+            "".join(states.values()),
+            states,
+            lambda: np.vstack([dom.task_rows, sub.task_rows]),
+            lambda: _extend_basis(dom.update_rows, projected, dom.dq),
+            levels,
         )
 
     def __repr__(self) -> str:

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike
 from scipy.linalg import lapack
 
 from controlbasis.effector import Effector
-from controlbasis.linalg import all_finite, identity, row_basis, svd_thin
+from controlbasis.linalg import identity, row_basis, svd_thin
 from controlbasis.potentials import Potential
 from controlbasis.sensors import WORLD
 from controlbasis.validation import as_vector
@@ -112,10 +112,10 @@ class ControlCommand:
                 ok = info == 0 and min(d) > 1e-3 * max(d)
                 self._gram = (J, (L,)) if ok else None
                 if ok:
-                    return v - J.T.dot(y)
+                    return v - y.dot(J)
             else:
                 y, _ = lapack.dpotrs(gram[0], J.dot(v), lower=1)
-                return v - J.T.dot(y)
+                return v - y.dot(J)
         B = self.task_basis
         return v - B.T.dot(B.dot(v)) if B.shape[0] else v
 
@@ -175,7 +175,7 @@ class Controller:
         self.model = effector.model
         self.mapping = mapping
         self.damping = float(damping)
-        self.gain = as_vector(gain, potential.dimension, "gain")
+        self.gain = gain
         self.mask = effector.mask(joints)
         self.reference_frame = reference_frame
         self._ref_frame_id = (
@@ -195,6 +195,16 @@ class Controller:
         self._reference = None
         self._previous_value: float | None = None
         self.reference = reference
+
+    # ---------------------------------------------------------------- gains
+    @property
+    def gain(self) -> np.ndarray:
+        """Per-error-row gain, 1/s (a copy; assign to change it)."""
+        return -self._neg_gain
+
+    @gain.setter
+    def gain(self, value: ArrayLike) -> None:
+        self._neg_gain = -as_vector(value, self.potential.dimension, "gain")
 
     # ---------------------------------------------------------------- reference
     @property
@@ -217,9 +227,9 @@ class Controller:
     # ---------------------------------------------------------------- evaluation
     def evaluate(self, dt: float = 0.005) -> ControlCommand:
         """The command at the model's current kinematics; `dt` (s) only serves d phi / dt."""
-        if not self.active:
-            return self._idle(State.NO_REFERENCE)
         potential = self.potential
+        if self._reference is None and potential.needs_reference:  # not self.active
+            return self._idle(State.NO_REFERENCE)
         measurement = potential.measure(self.sensor)
         if not potential.is_finite(self.sensor, measurement):
             self._previous_value = None
@@ -237,30 +247,34 @@ class Controller:
         if not math.isfinite(pv.value):  # J is finite whenever q is (checked by the sensor)
             self._previous_value = None
             return self._idle(State.UNDEFINED)
-        step = self.gain * pv.gradient
+        neg_step = self._neg_gain * pv.gradient  # -gain * K e: dq = M(J) neg_step
         gram = None
         if self.mapping == "transpose":
-            dq = -step if J is self._identity else -(J.T.dot(step))
+            # v.dot(J) is J^T v without the transposed view's slower BLAS path
+            dq = neg_step if J is self._identity else neg_step.dot(J)
         else:
-            dq, gram = self._damped_pinv_step(J, step)
-        if not all_finite(dq):
+            dq, gram = self._damped_pinv_step(J, neg_step, negated=True)
+        if not math.isfinite(sum(dq.tolist())):  # all_finite, inlined
             dq = np.zeros(self.effector.size)
         state = self._state(pv.value, dt)
         return ControlCommand(
-            dq=dq,
-            state=state,
-            states={self.name: state},
-            task_rows=J,
-            update_rows=lambda: _unit_row(dq),
-            levels=[(J, dq.copy() if J is self._identity else J.dot(dq))],
-            value=pv.value,
-            error=pv.error,
-            gradient=pv.gradient,
-            gram=gram,
+            dq,
+            state,
+            {self.name: state},
+            J,
+            lambda: _unit_row(dq),
+            [(J, dq.copy() if J is self._identity else J.dot(dq))],
+            pv.value,
+            pv.error,
+            pv.gradient,
+            None,
+            gram,
         )
 
-    def _damped_pinv_step(self, J: np.ndarray, step: np.ndarray):
-        """-J^T (J J^T + damping^2 I)^-1 step by Cholesky; SVD when that fails (rank loss)."""
+    def _damped_pinv_step(self, J: np.ndarray, step: np.ndarray, negated: bool = False):
+        """-J^T (J J^T + damping^2 I)^-1 step by Cholesky; SVD when that fails (rank loss).
+        With `negated`, `step` is already -step (and the result is J^+ step)."""
+        sign = 1.0 if negated else -1.0
         JJt = J.dot(J.T)
         m = JJt.shape[0]
         if self._damping2 > 0:
@@ -270,11 +284,13 @@ class Controller:
             # factorise and solve in one LAPACK call; symmetric, so .T is the Fortran layout
             _, y, info = lapack.dposv((JJt + damp).T, step, lower=1, overwrite_a=1)
             if info == 0:
-                return -(J.T.dot(y)), (J, JJt)
+                if not negated:
+                    y *= -1.0
+                return y.dot(J), (J, JJt)
         u, s, vt = svd_thin(J)
         s0 = s[0] if s.size else 0.0
         inv = np.where(s > 1e-12 * s0, s / (s * s + self._damping2 + (s == 0)), 0.0)
-        return -(vt.T.dot(inv * u.T.dot(step))), (J, JJt)
+        return sign * vt.T.dot(inv * u.T.dot(step)), (J, JJt)
 
     def _state(self, value: float, dt: float) -> State:
         prev, self._previous_value = self._previous_value, value

@@ -100,6 +100,7 @@ class RobotModel:
     ):
         self.model = model
         self.data = model.createData()
+        self._oMf = self.data.oMf  # the frame-placement vector (reading it anew costs ~1 us)
         self.urdf_path = urdf_path
         self.package_dirs = tuple(package_dirs)
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])

@@ -24,6 +24,8 @@ from controlbasis.linalg import all_finite, identity
 from controlbasis.sensors import FrameSensor, JointPositionSensor, WrenchSensor
 from controlbasis.validation import as_finite_vector, as_rotation, as_vector
 
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
 __all__ = [
     "PotentialValue",
     "Potential",
@@ -90,7 +92,7 @@ class Potential(ABC):
     def evaluate(self, measurement: object, reference: object) -> PotentialValue:
         e = self.error(measurement, reference)
         g = self.stiffness * e
-        return PotentialValue(value=0.5 * float(e.dot(g)), error=e, gradient=g)
+        return PotentialValue(0.5 * float(e.dot(g)), e, g)
 
     def evaluate_with_jacobian(
         self, sensor: object, measurement: object, reference: object
@@ -159,9 +161,20 @@ class PosePotential(Potential):
     dimension = 6
     sensor_type = FrameSensor
 
+    def __init__(self, stiffness: ArrayLike = 1.0):
+        super().__init__(stiffness)
+        self._jacobian_map = np.eye(6)  # lower-right block rewritten every evaluation
+
     def check_reference(self, reference):
         if isinstance(reference, pin.SE3):
-            R, p = reference.rotation, reference.translation
+            T = reference.copy()
+            R, p = T.rotation, T.translation
+            as_rotation(R, "reference (pose rotation)", copy=False)
+            if not all_finite(p):
+                raise ValueError(
+                    f"reference (pose translation, m): values must be finite, got {p}"
+                )
+            return T
         else:
             H = np.asarray(reference, dtype=float)
             if H.shape != (4, 4):
@@ -176,7 +189,7 @@ class PosePotential(Potential):
         return reference if T_WA is None else T_WA * reference
 
     def measure(self, sensor: FrameSensor):
-        return sensor.model.data.oMf[sensor.frame_index]  # read-only view, valid this cycle
+        return sensor.model._oMf[sensor.frame_index]  # read-only view, valid this cycle
 
     def error(self, measurement, reference):
         e = np.empty(6)
@@ -196,8 +209,11 @@ class PosePotential(Potential):
         e[:3] = measurement.translation - reference.translation
         e[3:] = pin.log3(R_err)
         g = self.stiffness * e
-        J = sensor.jacobian()  # a fresh array from Pinocchio: safe to modify
-        J[3:] = pin.Jlog3(R_err).dot(R.T).dot(J[3:])
+        # J = blockdiag(I, Jlog3(R_err) R^T) J_LWA: one 6x6 product, its identity block fixed
+        M = self._jacobian_map
+        M[3:, 3:] = pin.Jlog3(R_err).dot(R.T)
+        model = sensor.model
+        J = M.dot(pin.getFrameJacobian(model.model, model.data, sensor.frame_index, _LWA))
         return PotentialValue(0.5 * float(e.dot(g)), e, g), J
 
 
@@ -281,6 +297,11 @@ class PosturePotential(_JointSpace):
 
     def error(self, measurement, reference):
         return measurement - reference
+
+    def evaluate_with_jacobian(self, sensor, measurement, reference):
+        e = measurement - reference
+        g = self.stiffness * e
+        return PotentialValue(0.5 * float(e.dot(g)), e, g), self._selection
 
 
 class JointLimitBarrier(_JointSpace):

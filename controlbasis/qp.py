@@ -32,7 +32,6 @@ from controlbasis.composition import Compound
 from controlbasis.controller import ControlCommand, Controller, State
 from controlbasis.effector import Effector
 from controlbasis.linalg import all_finite, identity, svd_thin
-from controlbasis.validation import as_vector
 
 __all__ = ["QPResolver", "StepResult", "StepStatus"]
 
@@ -47,7 +46,7 @@ class StepStatus(StrEnum):
     INVALID_INPUT = "invalid_input"  #: NaN/inf joint positions
 
 
-@dataclass
+@dataclass(slots=True)
 class StepResult:
     """Outcome of one control cycle.
 
@@ -149,15 +148,14 @@ class QPResolver:
         # the same limits clamped to +-_BIG: bounds built from them are what solvers accept
         self._neg_vmax_s = np.maximum(self._neg_vmax, -_BIG)
         self._vmax_s = np.minimum(effector.velocity_limit, _BIG)
+        self._limits_dt = np.vstack([self._lower_dt, self._upper_dt])
         self._csc_flat = self._csc_rows * n + self._csc_cols  # P.take(flat) = its upper CSC data
-        self._ones_nn = np.ones(n * n)
-        self._diag = slice(None, None, n + 1)  # P.flat[diag]: the diagonal
+        # the QP's P is built in place in one buffer every cycle; `_P_diag` views its diagonal
+        self._P = np.zeros((n, n))
+        self._P_diag = self._P.ravel()[:: n + 1]
+        self._daqp_model = None
+        self._daqp_data = None  # the arrays daqp's workspace was last given (kept alive)
         self._identity = identity(n)
-        try:
-            import daqp
-        except ImportError:
-            daqp = None
-        self._daqp_solve = None if daqp is None else daqp.solve
 
     # ---------------------------------------------------------------- public
     def step(self, controller: Controller | Compound, q: np.ndarray) -> StepResult:
@@ -174,9 +172,9 @@ class QPResolver:
                 f"this QPResolver resolves {self.effector.name!r}"
             )
         model = self.model
-        q = as_vector(q, model.nq, "q") if not _is_vec(q, model.nq) else q
         try:
-            model.update(q)
+            model.update(q)  # validates q (ValueError on a wrong size)
+            q = model.q  # the validated float copy
             command = controller.evaluate(self.dt)
         except ValueError:
             raise  # programming errors (wrong sizes, bad wrench source) surface at once
@@ -186,18 +184,21 @@ class QPResolver:
 
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
         """Velocity bounds (lower, upper), rad/s, for the next step from `q`; and a note."""
-        return self._bounds(q, self._neg_vmax, self.effector.velocity_limit)
+        return self._bounds(q, self._neg_vmax, self.effector.velocity_limit)[:3]
 
     def _bounds(self, q, neg_vmax, vmax):
+        """(lo, hi, note, lo.tolist(), hi.tolist()) (the lists serve the Python-side tests)."""
         eff = self.effector
-        pos_dt = eff.positions(q)
-        pos_dt *= self._inv_dt
-        lo = self._lower_dt - pos_dt
+        sl = eff._q_slice
+        pos_dt = q[sl] * self._inv_dt if sl is not None else eff.positions(q) * self._inv_dt
+        # rows (lo, hi) at once: position limits over the next step, then the speed limits
+        box = self._limits_dt - pos_dt
+        lo, hi = box[0], box[1]
         np.maximum(lo, neg_vmax, out=lo)
-        hi = self._upper_dt - pos_dt
         np.minimum(hi, vmax, out=hi)
         note = ""
-        if any(map(operator.gt, lo.tolist(), hi.tolist())):
+        lo_l, hi_l = box.tolist()
+        if any(map(operator.gt, lo_l, hi_l)):
             bad = lo > hi
             pos = eff.positions(q)
             # already further outside a limit than one step can fix: go back at full speed
@@ -207,10 +208,12 @@ class QPResolver:
             lo[below] = hi[below] = vmax[below]
             names = [eff.joint_names[i] for i in np.flatnonzero(bad)]
             note = f"outside position limits, returning: {', '.join(names)}"
-        return lo, hi, note
+            lo_l, hi_l = lo.tolist(), hi.tolist()
+        return lo, hi, note, lo_l, hi_l
 
     def solve(self, command: ControlCommand, q: np.ndarray) -> StepResult:
         """Resolve an already evaluated `command` at configuration `q`."""
+        q = np.asarray(q, dtype=float)
         return self._solve(command, q, all_finite(q))
 
     def _solve(self, command: ControlCommand, q: np.ndarray, q_finite: bool) -> StepResult:
@@ -223,16 +226,18 @@ class QPResolver:
             bad = bad or ["(joints outside the effector)"]
             reason = f"q: non-finite joint positions: {', '.join(bad)}; holding last command"
             return self._fail(q, command, StepStatus.INVALID_INPUT, reason)
-        if dq_cmd.shape != (n,) or not all_finite(dq_cmd):
+        dq_l = dq_cmd.tolist() if dq_cmd.shape == (n,) else None
+        if dq_l is None or not math.isfinite(sum(dq_l)):
             reason = "command is not a finite vector"
             return self._fail(q, command, StepStatus.INVALID_COMMAND, reason)
         # bounds clamped to +-_BIG (solvers want finite numbers; nothing moves at 1e20 rad/s)
-        lo, hi, note = self._bounds(q, self._neg_vmax_s, self._vmax_s)
-        feasible = _within(dq_cmd, lo, hi)
+        lo, hi, note, lo_l, hi_l = self._bounds(q, self._neg_vmax_s, self._vmax_s)
+        feasible = all(map(operator.ge, dq_l, lo_l)) and all(map(operator.le, dq_l, hi_l))
         if self.skip_feasible and feasible:
             return self._ok(q, command, dq_cmd.copy(), note, solved=False)
         P, c = self._objective(command)
-        if not math.isfinite(float(self._ones_nn.dot(P.ravel())) + sum(c.tolist())):
+        # P = sum w A^T A + d I: a NaN/inf anywhere in it shows on its diagonal (sum of squares)
+        if not math.isfinite(sum(self._P_diag.tolist()) + sum(c.tolist())):
             return self._fail(q, command, StepStatus.INVALID_COMMAND, "non-finite QP objective")
         try:
             x, status = self._solve_qp(P, c, lo, hi)
@@ -268,36 +273,47 @@ class QPResolver:
 
     # ---------------------------------------------------------------- internals
     def _objective(self, command: ControlCommand) -> tuple[np.ndarray, np.ndarray]:
+        """(P, c) of the QP; P is this resolver's buffer, valid until the next call."""
         w = 1.0
-        P = None  # sum of w A^T A over non-identity levels
+        P = self._P  # sum of w A^T A over non-identity levels, built in place
+        empty = True
         c = None
         diag = 0.0  # weight added to P's diagonal (identity levels, the last level)
+        w_dq = 0.0  # weight of the levels whose target is dq_cmd itself (folded into one term)
         eye = self._identity
+        dq_cmd = command.dq
         for A, b in command.levels:
             if A is eye:  # joint-space rows (posture, limits): A^T A = I
                 diag += w
-                c = b * -w if c is None else _sub_scaled(c, w, b)
+                if b is dq_cmd:
+                    w_dq += w
+                else:
+                    c = b * -w if c is None else _sub_scaled(c, w, b)
             elif A.shape[0]:
                 At = A.T
-                if P is None:
-                    P = At.dot(A)
+                if empty:
+                    np.dot(At, A, out=P)
+                    empty = False
                     if w != 1.0:
                         P *= w
-                    c = At.dot(b)
-                    c *= -w
                 else:
                     P += w * At.dot(A)
-                    c = _sub_scaled(c, w, At.dot(b))
+                c_level = b.dot(A)  # A^T b
+                if c is None:
+                    c = c_level
+                    c *= -w
+                else:
+                    c = _sub_scaled(c, w, c_level)
             w *= self.level_ratio
         # the full command is the last, weakest level (it fixes what the levels leave free),
         # plus the regularisation, both pulling towards dq_cmd
         w_last = w + self.regularization
         diag += w_last
-        c = command.dq * -w_last if c is None else _sub_scaled(c, w_last, command.dq)
-        if P is None:
-            P = self._eye * diag
-        else:
-            P.flat[self._diag] += diag
+        w_dq += w_last
+        c = dq_cmd * -w_dq if c is None else _sub_scaled(c, w_dq, dq_cmd)
+        if empty:
+            P.fill(0.0)
+        self._P_diag += diag
         return P, c
 
     def _solve_qp(self, P, c, lo_s, hi_s):
@@ -305,10 +321,22 @@ class QPResolver:
         if self.solver == "osqp" and self.persistent:
             return self._solve_osqp(P, c, lo_s, hi_s)
         if self.solver == "daqp" and self.persistent:
-            # sense 0: every bound is a plain inequality (daqp leaves the array unchanged)
-            x, _, flag, _ = self._daqp_solve(P, c, self._daqp_A, hi_s, lo_s, self._daqp_sense)
+            # one persistent daqp workspace, its data updated every cycle; sense 0: every
+            # bound is a plain inequality (daqp leaves the array unchanged)
+            model = self._daqp_model
+            if model is None:
+                import daqp
+
+                model = daqp.Model()
+                model.setup(P, c, self._daqp_A, hi_s, lo_s, self._daqp_sense)
+            else:
+                model.update(H=P, f=c, bupper=hi_s, blower=lo_s)
+            self._daqp_data = (P, c, hi_s, lo_s)
+            x, _, flag, _ = model.solve()
             if flag < 1:
+                self._daqp_model = None  # set up afresh next time
                 return None, f"daqp exit flag {flag}"
+            self._daqp_model = model
             return np.asarray(x), "solved"
         kwargs = {"verbose": False, "eps_abs": self.eps, "eps_rel": self.eps} if (
             self.solver == "osqp") else {}
@@ -359,7 +387,7 @@ class QPResolver:
         eff = self.effector
         delta_q = dq * self.dt
         if eff._additive:
-            q_next = eff._advance(np.array(q, dtype=float), delta_q)
+            q_next = eff._advance(q.copy(), delta_q)  # q: a float array (step, solve)
         else:
             q_next = eff.apply(q, dq, self.dt)
         self._last_q = q_next
@@ -373,13 +401,6 @@ class QPResolver:
         return StepResult(False, status, reason, np.zeros(n), np.zeros(n), q_arr, command, False)
 
 
-def _is_vec(q, n) -> bool:
-    return type(q) is np.ndarray and q.shape == (n,) and q.dtype == _FLOAT
-
-
-_FLOAT = np.dtype(float)
-
-
 def _within(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
     """lo <= x <= hi elementwise (False where anything is NaN); in Python, which at n ~ 7
     costs a fraction of numpy's comparisons plus reductions."""
@@ -388,8 +409,8 @@ def _within(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
 
 
 def _sub_scaled(c: np.ndarray, w: float, b: np.ndarray) -> np.ndarray:
-    """c - w b (c updated in place when w b is a fresh array; c is always this module's)."""
-    c -= b * w
+    """c - w b, c updated in place (c is always this module's own array)."""
+    c -= b if w == 1.0 else b * w
     return c
 
 

@@ -32,23 +32,25 @@ def as_rotation(value: ArrayLike, field: str, copy: bool = True) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (3, 3):
         raise ValueError(f"{field}: expected a 3x3 rotation matrix, got shape {arr.shape}")
-    gap = arr.T.dot(arr)
-    gap -= _I3
-    flat = gap.ravel()
-    # fast accept: a Frobenius norm <= 1e-6 bounds every entry; NaN fails the comparison
-    if flat.dot(flat) <= 1e-12 and _det3(arr) > 0:
-        return arr.copy() if copy else arr
     # one test covers NaN/inf too: a comparison with NaN is False
-    if not (float(np.abs(gap).max()) <= 1e-6 and _det3(arr) > 0):
+    if not _is_rotation(arr.tolist(), 1e-6):
         if not math.isfinite(float(arr.sum())):
             raise ValueError(f"{field}: rotation must be finite")
         raise ValueError(f"{field}: matrix is not a rotation (R^T R != I or det < 0)")
     return arr.copy() if copy else arr
 
 
-_I3 = np.eye(3)
+def _is_rotation(m: list[list[float]], tol: float) -> bool:
+    """|R^T R - I| <= tol entrywise and det R > 0, in plain Python: for a 3x3 that is cheaper
+    than numpy's per-call overhead, and every pose reference set goes through here."""
+    (a, b, c), (d, e, f), (g, h, i) = m
+    return (
+        abs(a * a + d * d + g * g - 1.0) <= tol
+        and abs(b * b + e * e + h * h - 1.0) <= tol
+        and abs(c * c + f * f + i * i - 1.0) <= tol
+        and abs(a * b + d * e + g * h) <= tol
+        and abs(a * c + d * f + g * i) <= tol
+        and abs(b * c + e * f + h * i) <= tol
+        and a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0
+    )
 
-
-def _det3(m: np.ndarray) -> float:
-    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
