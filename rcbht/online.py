@@ -75,6 +75,10 @@ _ALL_VALID.setflags(write=False)
 _OBS_TOLERANCE_S = 1e-12
 """Observation changes smaller than this [s] are summation-order noise, not new LLBs."""
 _FX, _AL, _CT = PROB_LLBS.index("FX"), PROB_LLBS.index("AL"), PROB_LLBS.index("CT")
+_NEVER = 1 << 62
+"""``_StateTrace.dirty`` of an axis whose stored beliefs are a consistent chain."""
+_SCAN_FACTOR = 4
+"""Samples whose observations one chunk compares, per sample of belief it may recompute."""
 
 
 class SampleError(ValueError):
@@ -279,6 +283,11 @@ class _StateTrace:
         self.last_bel: list[list[float]] | None = None  # paper filter: belief after the last
         self.runmax = np.zeros(6)  # CT running maximum per axis
         self.lists: list[np.ndarray] = [np.zeros((0, 3))] * 6
+        # pending re-derivation per axis: next sample to look at (-1: none), first sample
+        # whose stored belief no longer follows from the stored ones (_NEVER: none)
+        self.redo = [-1] * 6
+        self.dirty = [_NEVER] * 6
+        self.kp_stale = False  # the key product waits for the pending axes
         self.version = 0  # bumped on every change (caches of the verdict)
         self.set_lists(self.lists)
 
@@ -312,12 +321,19 @@ class _StateTrace:
     def curve(self) -> Curve:
         return Curve(self.p[:self.n], self.p_valid[:self.n])
 
+    def busy_axes(self) -> bool:
+        return max(self.redo) >= 0
+
+    def busy(self) -> bool:
+        return self.kp_stale or max(self.redo) >= 0
+
 
 def _first_affected_time(old: np.ndarray, new: np.ndarray) -> float:
     """Earliest start among the rows from the first differing row of two state lists on (rows
     before it are identical, so earlier observations cannot change)."""
     m = min(len(old), len(new))
-    r = next((i for i in range(m) if not np.array_equal(old[i], new[i])), m)
+    neq = (old[:m] != new[:m]).any(axis=1)
+    r = int(neq.argmax()) if neq.any() else m
     starts = np.concatenate([old[r:, 1], new[r:, 1]])
     return float(starts.min()) if starts.size else math.inf
 
@@ -346,7 +362,8 @@ class OnlineVerifier:
 
     def __init__(self, model: PRCBHT, *, period_s: float = 0.005, t0_s: float = 0.0,
                  max_gap_periods: float = 10.0, on_gap: str = "error", derive_every: int = 24,
-                 settle_s: float = 1.0, name: str = "online") -> None:
+                 settle_s: float = 1.0, recompute_chunk: int = 128,
+                 name: str = "online") -> None:
         model._check_fitted()
         if on_gap not in ("error", "flag"):
             raise ValueError(f"on_gap must be 'error' or 'flag', got {on_gap!r}")
@@ -360,6 +377,7 @@ class OnlineVerifier:
         self.max_gap_periods = float(max_gap_periods)
         self.on_gap = on_gap
         self.derive_every = max(1, int(derive_every))
+        self.recompute_chunk = max(1, int(recompute_chunk))
         if not (settle_s >= 0 and math.isfinite(settle_s)):
             raise ValueError(f"settle_s must be >= 0, got {settle_s!r}")
         self.settle_s = float(settle_s)
@@ -527,6 +545,11 @@ class OnlineVerifier:
 
     # -- LLB re-derivation -----------------------------------------------------------------
     def _schedule(self) -> None:
+        if self._pending():
+            # pending belief work first, one bounded chunk per update (no derivation stage
+            # in the same update)
+            self._work_chunk()
+            return
         urgent = (self._awaiting is not None and self._job is None
                   and float(self._t[self.n - 1]) >= self._awaiting)
         if urgent:
@@ -593,7 +616,7 @@ class OnlineVerifier:
             return
         self._errors.pop(j, None)
         yield "llb_done"
-        yield from self._install(j, llbs)
+        self._install(j, llbs)
         self._snap_t[j] = t_snap
 
     def _domain(self, j: int) -> float:
@@ -605,9 +628,9 @@ class OnlineVerifier:
         bottom = lo - pp.domain_margin * lo
         return abs(top) + abs(bottom)
 
-    def _install(self, j: int, llbs: np.ndarray) -> Iterator[None]:
-        """Use axis j's new LLBs: its state lists, then (one state per stage) the beliefs
-        of the states whose lists changed."""
+    def _install(self, j: int, llbs: np.ndarray) -> None:
+        """Use axis j's new LLBs: its state lists, and the beliefs of the states whose lists
+        changed marked for re-derivation (:meth:`_mark`)."""
         self._llbs[j] = np.asarray(llbs, dtype=np.float64)
         sig, lists = None, None
         for s in STATES:
@@ -625,8 +648,7 @@ class OnlineVerifier:
                 new = list(old)
                 new[j] = lists[s]
                 tr.set_lists(new)
-                self._recompute(s, [j], old)
-                yield "recompute"
+                self._mark(s, [j], old)
 
     # -- state windows and lists -----------------------------------------------------------
     def _windows(self):
@@ -653,72 +675,136 @@ class OnlineVerifier:
             if changed:
                 old = tr.lists
                 tr.set_lists(lists)
-                self._recompute(s, changed, old)
+                self._mark(s, changed, old)
 
     # -- the filter ------------------------------------------------------------------------
-    def _recompute(self, s: str, axes: Sequence[int],
-                   old_lists: Sequence[np.ndarray] | None = None) -> None:
-        """After a change of the lists of ``axes`` in state s: the observations of the
-        samples the change can reach (from the earliest start among the changed list rows,
-        ``old_lists`` = the lists before; all samples without it), with the batch's vectorised
-        functions; the beliefs of an axis are recomputed from its first sample whose
-        observation changed (earlier beliefs depend on earlier observations only), then the
-        key product."""
+    def _mark(self, s: str, axes: Sequence[int],
+              old_lists: Sequence[np.ndarray] | None = None) -> None:
+        """The lists of ``axes`` in state s changed: their observations and beliefs are
+        re-derived from the earliest start among the changed list rows on (``old_lists`` =
+        the lists before; all samples without it), a bounded chunk per update
+        (:meth:`_work_chunk`). Earlier samples cannot change."""
         tr = self._traces[s]
-        if tr.n == 0:
-            return
         k = tr.n
-        tb = self._tables[s]
-        touched = False
+        if k == 0:
+            return
         for a in axes:
-            entries = tr.lists[a]
             i0 = 0
             if old_lists is not None:
-                t_aff = _first_affected_time(old_lists[a], entries)
+                t_aff = _first_affected_time(old_lists[a], tr.lists[a])
                 i0 = int(np.searchsorted(tr.t[:k], t_aff - 2 * STEP_TOLERANCE_S))
                 if i0 >= k:
                     continue
-            t = tr.t[i0:k]
-            cur = current_llb(entries, t)
-            cum = cumulative_durations(entries, t)
-            diff = (cur != tr.cur[i0:k, a]) | (np.abs(cum - tr.cum[i0:k, a]) > _OBS_TOLERANCE_S
-                                               ).any(axis=1)
-            if not diff.any():
+            tr.redo[a] = i0 if tr.redo[a] < 0 else min(tr.redo[a], i0)
+
+    def _pending(self) -> bool:
+        return any(tr.busy() for tr in self._traces.values())
+
+    def _work_chunk(self) -> None:
+        """One bounded unit of belief re-derivation: the first pending (state, axis), from its
+        next sample over at most ``recompute_chunk`` samples, with the batch's vectorised
+        functions. A sample's observation is compared with the stored one while the stored
+        beliefs are still a consistent chain (``tr.dirty``); the beliefs are recomputed from
+        the first sample whose observation changed (earlier beliefs depend on earlier
+        observations only) and from then on to the last sample (new samples included). When a
+        state has no axis pending any more, its key product is recomputed once."""
+        for s in STATES:
+            tr = self._traces[s]
+            if not tr.busy():
                 continue
-            tr.cur[i0:k, a] = cur
-            tr.cum[i0:k, a] = cum
-            cur, cum = tr.cur[:k, a], tr.cum[:k, a]
-            t = tr.t[:k]
-            diff = np.concatenate([np.zeros(i0, dtype=bool), diff])
-            touched = True
-            i = int(diff.argmax())
-            sl = slice(a, a + 1)
-            if self.settings.filter == "code":
-                obs = StateObservations(s, None, t, cur[:, None], cum[:, None, :], ())
-                x = sticky_durations(obs)[i:]
-                bel, valid = llb_filter.run_code(tb.transition[sl], tb.prior[sl],
-                                                 tb.mean_s[sl], tb.variance_s2[sl], x)
-                tr.sticky[a] = x[-1, 0]
-            else:
-                start = tr.bel[i - 1, sl] if i > 0 else tb.prior[sl]
-                observed = cur[i:, None] >= 0
-                z = cum[np.arange(i, k), np.maximum(cur[i:], 0)][:, None]
-                bel, valid = llb_filter.run_paper(tb.transition[sl], start, tb.mean_s[sl],
-                                                  tb.variance_s2[sl], z, observed,
-                                                  self.settings.var_floor_s2)
-                if tr.last_bel is None:
-                    tr.last_bel = self._bel0[s].tolist()
-                tr.last_bel[a] = bel[-1, 0].tolist()
-            tr.bel[i:k, a] = bel[:, 0]
-            tr.valid[i:k, a] = valid[:, 0] & ~tr.gap[i:k]
-        if not touched:
+            axes = [a for a in range(6) if tr.redo[a] >= 0]
+            if axes:
+                self._chunk(s, tr, axes[0])
+                if tr.busy_axes():
+                    return
+            # no axis pending: the key product (it depends on every axis's beliefs)
+            if tr.kp_stale:
+                k = tr.n
+                c = key_product(tr.bel[:k], tr.valid[:k], self._keys[s],
+                                self.settings.ct_running_max)
+                tr.p[:k] = c.values
+                tr.p_valid[:k] = c.valid
+                b = np.where(tr.valid[:k], tr.bel[:k, :, _CT], -np.inf)
+                tr.runmax[:] = np.maximum(b.max(axis=0), 0.0) if k else 0.0
+                tr.kp_stale = False
+                tr.version += 1
             return
+
+    def _flush(self) -> None:
+        """All pending belief work now (finalize, trace)."""
+        while self._pending():
+            self._work_chunk()
+
+    def _chunk(self, s: str, tr: _StateTrace, a: int) -> None:
+        k = tr.n
+        r = tr.redo[a]
+        if r >= k:
+            self._finish_axis(s, tr, a)
+            return
+        code_filter = self.settings.filter == "code"
+        # the code filter's sticky durations reach back to the state's start: one chunk
+        dirty = tr.dirty[a]
+        c_len = self.recompute_chunk
+        # comparing observations is cheap per sample: scan further than the beliefs go
+        e = k if code_filter else min(r + (_SCAN_FACTOR * c_len if r < dirty else c_len), k)
+        entries = tr.lists[a]
+        t = tr.t[r:e]
+        cur = current_llb(entries, t)
+        cum = cumulative_durations(entries, t)
+        i = r
+        if r < dirty:
+            lim = min(e, dirty) - r
+            diff = (cur[:lim] != tr.cur[r:r + lim, a]) | (
+                np.abs(cum[:lim] - tr.cum[r:r + lim, a]) > _OBS_TOLERANCE_S).any(axis=1)
+            if diff.any():
+                i = r + int(diff.argmax())
+            elif r + lim < e:
+                i = r + lim
+            else:
+                tr.redo[a] = e
+                if e >= k:
+                    self._finish_axis(s, tr, a)
+                return
+        if not code_filter:
+            e = min(e, i + c_len)
+        tr.cur[i:e, a] = cur[i - r:e - r]
+        tr.cum[i:e, a] = cum[i - r:e - r]
+        tb = self._tables[s]
+        sl = slice(a, a + 1)
+        if code_filter:
+            t_all = tr.t[:k]
+            obs = StateObservations(s, None, t_all, tr.cur[:k, a, None], tr.cum[:k, a, None, :],
+                                    ())
+            x = sticky_durations(obs)[i:]
+            bel, valid = llb_filter.run_code(tb.transition[sl], tb.prior[sl],
+                                             tb.mean_s[sl], tb.variance_s2[sl], x)
+            tr.sticky[a] = x[-1, 0]
+        else:
+            start = tr.bel[i - 1, sl] if i > 0 else tb.prior[sl]
+            c = cur[i - r:e - r]
+            observed = c[:, None] >= 0
+            z = cum[np.arange(i - r, e - r), np.maximum(c, 0)][:, None]
+            bel, valid = llb_filter.run_paper(tb.transition[sl], start, tb.mean_s[sl],
+                                              tb.variance_s2[sl], z, observed,
+                                              self.settings.var_floor_s2)
+        tr.bel[i:e, a] = bel[:, 0]
+        tr.valid[i:e, a] = valid[:, 0] & ~tr.gap[i:e]
+        tr.dirty[a] = e  # later stored beliefs follow from the old ones: recompute them all
+        tr.kp_stale = True
         tr.version += 1
-        c = key_product(tr.bel[:k], tr.valid[:k], self._keys[s], self.settings.ct_running_max)
-        tr.p[:k] = c.values
-        tr.p_valid[:k] = c.valid
-        b = np.where(tr.valid[:k], tr.bel[:k, :, _CT], -np.inf)
-        tr.runmax[:] = np.maximum(b.max(axis=0), 0.0)
+        tr.redo[a] = e
+        if e >= k:
+            self._finish_axis(s, tr, a)
+
+    def _finish_axis(self, s: str, tr: _StateTrace, a: int) -> None:
+        """Axis a of state s is up to date: the next filter step starts from its last
+        stored belief."""
+        if tr.dirty[a] < _NEVER and self.settings.filter != "code" and tr.n:
+            if tr.last_bel is None:
+                tr.last_bel = self._bel0[s].tolist()
+            tr.last_bel[a] = tr.bel[tr.n - 1, a].tolist()
+        tr.redo[a] = -1
+        tr.dirty[a] = _NEVER
 
     def _advance_grid(self, windows, gap: tuple[float, float] | None) -> None:
         """Filter steps for the grid samples each reached state gained with this sample."""
@@ -859,6 +945,11 @@ class OnlineVerifier:
         return self._traces[st]
 
     def _running_verdict(self, windows) -> OnlineVerdict:
+        if self._pending():
+            # beliefs half re-derived: keep the last verdict until they are consistent again
+            v = self._verdict
+            state = v.state if v.status == "failing" else self.state
+            return OnlineVerdict(self.t_s, v.status, state, v.level)
         self._awaiting = None
         s_ = self.settings
         level = 0.0
@@ -907,6 +998,7 @@ class OnlineVerifier:
         for j in range(6):
             for _ in self._derive(j):
                 pass
+        self._flush()
         if self._errors:
             from rcbht.taxonomy import AnalysisError
 
@@ -922,6 +1014,7 @@ class OnlineVerifier:
     def trace(self) -> BeliefTrace:
         """The belief trace so far in the batch's layout (:class:`rcbht.prcbht.BeliefTrace`;
         observations are not kept, that field holds the state lists per axis)."""
+        self._flush()
         bel = {s: (self._traces[s].bel[:self._traces[s].n].copy(),
                    self._traces[s].valid[:self._traces[s].n].copy()) for s in STATES}
         kp = {s: Curve(self._traces[s].p[:self._traces[s].n].copy(),
