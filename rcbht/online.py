@@ -19,8 +19,12 @@ How the batch layers run incrementally (and why the end result is the batch resu
   pays for a whole derivation. Live LLBs therefore lag the data by a fraction of a second.
 * **pRCBHT** (§7): per state and axis the LLB list (``DivideLLB2States``); each new sample of
   the filter grid costs one filter step per axis. When an axis's LLBs change, that axis's
-  beliefs are recomputed only in the states whose lists changed (the beliefs of sample k depend
-  on the lists only), so every stored belief is always the function of the current LLBs.
+  beliefs are re-derived only in the states whose lists changed, and only from the first
+  sample whose observation changed (the beliefs of sample k depend on the observations up to
+  k only), in chunks of at most ``recompute_chunk`` samples, one chunk per ``update`` (new
+  samples included, then the key product once), so no update pays for a whole state. Until
+  the chunks are through, the running verdict stays as it was; afterwards every stored belief
+  is the function of the current LLBs.
 * :meth:`OnlineVerifier.finalize` derives the last open segment with the full log (as the batch
   does), updates what changed, and judges with the SVL: equal to ``PRCBHT.predict``.
 
@@ -357,7 +361,8 @@ class OnlineVerifier:
     re-derivations (each spread over several updates). ``settle_s``: a completed state is
     judged once every axis's LLBs were derived from data this long past its end (LLBs around
     a transition are provisional until the primitives there close; 0 = as soon as they cover
-    the end). ``name``: the trial name reported by :meth:`finalize`.
+    the end). ``recompute_chunk``: at most this many samples of beliefs are re-derived per
+    update after an LLB change. ``name``: the trial name reported by :meth:`finalize`.
     """
 
     def __init__(self, model: PRCBHT, *, period_s: float = 0.005, t0_s: float = 0.0,
