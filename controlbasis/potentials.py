@@ -12,6 +12,7 @@ the frame A they were given in (see `Controller.reference_frame`).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import NamedTuple
 
@@ -22,7 +23,7 @@ from numpy.typing import ArrayLike
 from controlbasis.effector import Effector
 from controlbasis.linalg import all_finite, identity
 from controlbasis.sensors import FrameSensor, JointPositionSensor, WrenchSensor
-from controlbasis.validation import as_finite_vector, as_rotation, as_vector
+from controlbasis.validation import as_finite_vector, as_rotation, as_vector, is_rotation
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -168,9 +169,10 @@ class PosePotential(Potential):
     def check_reference(self, reference):
         if isinstance(reference, pin.SE3):
             T = reference.copy()
-            R, p = T.rotation, T.translation
-            as_rotation(R, "reference (pose rotation)", copy=False)
-            if not all_finite(p):
+            R, p = T.rotation, T.translation  # always 3x3 and 3 floats in an SE3
+            if not is_rotation(R.tolist(), 1e-6):
+                as_rotation(R, "reference (pose rotation)", copy=False)  # raises the error
+            if not math.isfinite(sum(p.tolist())):
                 raise ValueError(
                     f"reference (pose translation, m): values must be finite, got {p}"
                 )

@@ -277,7 +277,7 @@ class QPResolver:
         w = 1.0
         P = self._P  # sum of w A^T A over non-identity levels, built in place
         empty = True
-        c = None
+        r = None  # sum of w A^T b over the levels (c = -r - w_dq dq_cmd)
         diag = 0.0  # weight added to P's diagonal (identity levels, the last level)
         w_dq = 0.0  # weight of the levels whose target is dq_cmd itself (folded into one term)
         eye = self._identity
@@ -288,7 +288,7 @@ class QPResolver:
                 if b is dq_cmd:
                     w_dq += w
                 else:
-                    c = b * -w if c is None else _sub_scaled(c, w, b)
+                    r = b * w if r is None else _add_scaled(r, w, b)
             elif A.shape[0]:
                 At = A.T
                 if empty:
@@ -298,19 +298,22 @@ class QPResolver:
                         P *= w
                 else:
                     P += w * At.dot(A)
-                c_level = b.dot(A)  # A^T b
-                if c is None:
-                    c = c_level
-                    c *= -w
+                r_level = b.dot(A)  # A^T b
+                if r is None:
+                    r = r_level
+                    if w != 1.0:
+                        r *= w
                 else:
-                    c = _sub_scaled(c, w, c_level)
+                    r = _add_scaled(r, w, r_level)
             w *= self.level_ratio
         # the full command is the last, weakest level (it fixes what the levels leave free),
         # plus the regularisation, both pulling towards dq_cmd
         w_last = w + self.regularization
         diag += w_last
         w_dq += w_last
-        c = dq_cmd * -w_dq if c is None else _sub_scaled(c, w_dq, dq_cmd)
+        c = dq_cmd * -w_dq
+        if r is not None:
+            c -= r
         if empty:
             P.fill(0.0)
         self._P_diag += diag
@@ -408,10 +411,10 @@ def _within(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
     return all(map(operator.ge, xs, lo.tolist())) and all(map(operator.le, xs, hi.tolist()))
 
 
-def _sub_scaled(c: np.ndarray, w: float, b: np.ndarray) -> np.ndarray:
-    """c - w b, c updated in place (c is always this module's own array)."""
-    c -= b if w == 1.0 else b * w
-    return c
+def _add_scaled(r: np.ndarray, w: float, b: np.ndarray) -> np.ndarray:
+    """r + w b, r updated in place (r is always this module's own array)."""
+    r += b if w == 1.0 else b * w
+    return r
 
 
 def _lexicographic_on_active_set(levels, dq_cmd, lo, hi, x, tol=1e-5):

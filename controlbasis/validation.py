@@ -33,14 +33,14 @@ def as_rotation(value: ArrayLike, field: str, copy: bool = True) -> np.ndarray:
     if arr.shape != (3, 3):
         raise ValueError(f"{field}: expected a 3x3 rotation matrix, got shape {arr.shape}")
     # one test covers NaN/inf too: a comparison with NaN is False
-    if not _is_rotation(arr.tolist(), 1e-6):
+    if not is_rotation(arr.tolist(), 1e-6):
         if not math.isfinite(float(arr.sum())):
             raise ValueError(f"{field}: rotation must be finite")
         raise ValueError(f"{field}: matrix is not a rotation (R^T R != I or det < 0)")
     return arr.copy() if copy else arr
 
 
-def _is_rotation(m: list[list[float]], tol: float) -> bool:
+def is_rotation(m: list[list[float]], tol: float) -> bool:
     """|R^T R - I| <= tol entrywise and det R > 0, in plain Python: for a 3x3 that is cheaper
     than numpy's per-call overhead, and every pose reference set goes through here."""
     (a, b, c), (d, e, f), (g, h, i) = m
