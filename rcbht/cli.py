@@ -22,6 +22,21 @@ class CommandError(Exception):
     """Bad input for a command: printed as one line, exit code 2."""
 
 
+def find_trial_dirs(paths: Sequence[str | Path]) -> list[Path]:
+    """The trial folders under `paths` (:func:`rcbht.trial.find_trials`); a missing path or
+    no trial at all is a :class:`CommandError`."""
+    from .trial import find_trials
+
+    try:
+        dirs = find_trials(paths)
+    except FileNotFoundError as exc:
+        raise CommandError(str(exc)) from None
+    if not dirs:
+        raise CommandError(f"no trial folder (holding R_Torques.dat or Torques.dat) under: "
+                           f"{', '.join(map(str, paths))}")
+    return dirs
+
+
 # ------------------------------------------------------------------------------------------
 # rcbht analyze
 
@@ -63,21 +78,14 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
     from .profiles import get_profile
     from .taxonomy import AnalysisError, analyze
-    from .trial import TrialFormatError, find_trials, read_trial
+    from .trial import TrialFormatError, read_trial
     from .writers import write_taxonomy
 
     try:
         profile = get_profile(args.profile)
     except ValueError as exc:
         raise CommandError(f"--profile: {exc}") from None
-    try:
-        trial_dirs = find_trials(args.trial_dirs)
-    except FileNotFoundError as exc:
-        raise CommandError(str(exc)) from None
-    if not trial_dirs:
-        raise CommandError(
-            f"no trial folder (holding R_Torques.dat or Torques.dat) under: "
-            f"{', '.join(args.trial_dirs)}")
+    trial_dirs = find_trial_dirs(args.trial_dirs)
     names = [d.resolve().name for d in trial_dirs]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:

@@ -14,6 +14,8 @@ import json
 import sys
 from pathlib import Path
 
+from rcbht.cli import CommandError, find_trial_dirs
+
 UNTRUSTED_HIRO_SIM: tuple[str, ...] = (
     "FC003b+x0.0085-y0.005",  # the -0.005 was a z offset before the Dec-2016 renaming
     "XX+x0.0075-y0.005",  # its ReadMe names another run (FC002b ... -z0.531)
@@ -24,23 +26,6 @@ UNTRUSTED_HIRO_SIM: tuple[str, ...] = (
 """Folder-name fragments of ``../shared/data/hiro_sim/README.md`` Quirk 16 and Size (1)."""
 
 
-def _error(msg: str):
-    from .cli import CommandError
-
-    return CommandError(msg)
-
-
-def _trial_dirs(paths: list[str]) -> list[Path]:
-    from .trial import find_trials
-
-    try:
-        dirs = find_trials(paths)
-    except FileNotFoundError as exc:
-        raise _error(str(exc)) from None
-    if not dirs:
-        raise _error(f"no trial folder (holding R_Torques.dat or Torques.dat) under: "
-                     f"{', '.join(paths)}")
-    return dirs
 
 
 def _prepare(d: Path, prcbht):
@@ -51,7 +36,7 @@ def _prepare(d: Path, prcbht):
     try:
         return prepare_input(d, prcbht)
     except (TrialFormatError, FileNotFoundError, AnalysisError) as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
 
 
 def _cmd_diagnose_train(args: argparse.Namespace) -> int:
@@ -71,10 +56,10 @@ def _cmd_diagnose_train(args: argparse.Namespace) -> int:
     try:
         table = read_labels_csv(args.labels) if args.labels else {}
     except DiagnosisError as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     excluded = tuple(args.exclude or ()) + (UNTRUSTED_HIRO_SIM if args.exclude_untrusted
                                             else ())
-    dirs = _trial_dirs(args.trial_dirs)
+    dirs = find_trial_dirs(args.trial_dirs)
     prcbht = None
     if not args.no_beliefs:
         from .prcbht import load_bundled
@@ -89,7 +74,7 @@ def _cmd_diagnose_train(args: argparse.Namespace) -> int:
         try:
             label = table.get(name) or label_from_trial_json(d) or parse_deviation_name(name)
         except DiagnosisError as exc:
-            raise _error(str(exc)) from None
+            raise CommandError(str(exc)) from None
         if label is None or label.is_zero:
             skipped.append((name, "no deviation"))
             continue
@@ -97,7 +82,7 @@ def _cmd_diagnose_train(args: argparse.Namespace) -> int:
         labels.append(label)
         names.append(name)
     if len(labels) < 4:
-        raise _error(f"{len(labels)} labelled trials with a deviation; at least 4 needed")
+        raise CommandError(f"{len(labels)} labelled trials with a deviation; at least 4 needed")
     import numpy as np
 
     X = np.asarray(X)
@@ -109,7 +94,7 @@ def _cmd_diagnose_train(args: argparse.Namespace) -> int:
         cv = (cross_validate(X, labels, [lb.group_key() for lb in labels], args.cv, args.seed,
                              fnames, **params) if args.cv else None)
     except DiagnosisError as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     if cv is not None:
         model.training_["cross_validation"] = {k: cv[k] for k in ("folds", "all", "single")}
     model.training_["trials"] = names
@@ -166,23 +151,23 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
     from .diagnosis import DeviationDiagnoser, DiagnosisError
 
     if not args.model:
-        raise _error("--model: no diagnoser given (fit one with rcbht diagnose-train)")
+        raise CommandError("--model: no diagnoser given (fit one with rcbht diagnose-train)")
     try:
         model = DeviationDiagnoser.load(args.model)
     except DiagnosisError as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     prcbht = None
     if model.use_beliefs:
         from .prcbht import load_bundled
 
         prcbht = load_bundled()
-    dirs = _trial_dirs(args.trials)
+    dirs = find_trial_dirs(args.trials)
     out = []
     for d in dirs:
         try:
             out.append(model.diagnose(_prepare(d, prcbht)))
         except DiagnosisError as exc:
-            raise _error(str(exc)) from None
+            raise CommandError(str(exc)) from None
     if args.json:
         payload = [d.to_json() for d in out]
         print(json.dumps(payload if len(payload) > 1 else payload[0], indent=1))

@@ -11,6 +11,7 @@ import json
 import sys
 from pathlib import Path
 
+from rcbht.cli import CommandError, find_trial_dirs
 from rcbht.prcbht import BUNDLED_MODEL, bundled_model_path  # noqa: F401 - re-exported
 
 BUNDLED_COMMAND = ("rcbht train ../shared/data/hiro_sim --profile shipped-2012 "
@@ -18,23 +19,6 @@ BUNDLED_COMMAND = ("rcbht train ../shared/data/hiro_sim --profile shipped-2012 "
                    "--out rcbht/models/prcbht_default.json")
 
 
-def _error(msg: str):
-    from rcbht.cli import CommandError
-
-    return CommandError(msg)
-
-
-def _trial_dirs(paths: list[str]) -> list[Path]:
-    from rcbht.trial import find_trials
-
-    try:
-        dirs = find_trials(paths)
-    except FileNotFoundError as exc:
-        raise _error(str(exc)) from None
-    if not dirs:
-        raise _error(f"no trial folder (holding R_Torques.dat or Torques.dat) under: "
-                     f"{', '.join(paths)}")
-    return dirs
 
 
 def _labels(args, dirs: list[Path]):
@@ -44,7 +28,7 @@ def _labels(args, dirs: list[Path]):
     try:
         return read_labels(paths)
     except EvaluationError as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
 
 
 def _progress(items, desc: str):
@@ -59,7 +43,7 @@ def _load_llb_trial(d: Path, taxonomy_profile: str, llb_source: str):
     try:
         return to_llb_trial(d, taxonomy_profile, llb_source)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
-        raise _error(str(exc).splitlines()[0] if str(exc) else f"{d}: {type(exc).__name__}")\
+        raise CommandError(str(exc).splitlines()[0] if str(exc) else f"{d}: {type(exc).__name__}")\
             from None
 
 
@@ -105,18 +89,18 @@ def cmd_train(args: argparse.Namespace) -> int:
         from rcbht.verifier_cli import cmd_train_verifier
 
         return cmd_train_verifier(args)
-    dirs = _trial_dirs(args.trial_dirs)
+    dirs = find_trial_dirs(args.trial_dirs)
     labels = _labels(args, dirs)
     try:
         model = PRCBHT(args.profile, llb_source=args.llb_source, **_overrides(args))
     except ValueError as exc:
-        raise _error(f"--profile/settings: {exc}") from None
+        raise CommandError(f"--profile/settings: {exc}") from None
     from rcbht.evaluation import _state_count
 
     cands = [EvalTrial(d.name, d, labels.get(d.name), _state_count(d), None) for d in dirs]
     chosen = pick_training(cands, args.successes, args.failures, args.source)
     if not chosen:
-        raise _error("no usable training trial (labelled successes with four state times)")
+        raise CommandError("no usable training trial (labelled successes with four state times)")
     tax = model._settings().taxonomy_profile
     trials = [_load_llb_trial(t.path, tax, args.llb_source)
               for t in _progress(chosen, "rcbht train")]
@@ -124,7 +108,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         model.fit(trials, y)
     except (TrainingError, SVLError, ValueError) as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     out = model.save(args.out)
     th = model.thresholds_
     summary = {"model": str(out), "profile": args.profile,
@@ -196,8 +180,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
     # docs/accuracy.md), else the bundled pRCBHT
     model_path = Path(args.model) if args.model else default_model_path(bundled_model_path())
     if not model_path.is_file():
-        raise _error(f"{model_path}: no model file" + ("" if args.model else
-                     f" (build the bundled one with: {BUNDLED_COMMAND}, or give --model)"))
+        raise CommandError(f"{model_path}: no model file" + ("" if args.model else
+                            f" (build the bundled one with: {BUNDLED_COMMAND}, or give --model)"))
     from rcbht.verifier_cli import cmd_verify_verifier, is_verifier_model
 
     if is_verifier_model(model_path):
@@ -205,10 +189,10 @@ def cmd_verify(args: argparse.Namespace) -> int:
     try:
         model = PRCBHT.load(model_path)
     except ModelError as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     if args.llb_source:
         model.llb_source = args.llb_source
-    dirs = _trial_dirs(args.trial_dirs)
+    dirs = find_trial_dirs(args.trial_dirs)
     tax = model.settings_.taxonomy_profile
     traces = [model.trace(_load_llb_trial(d, tax, model.llb_source))
               for d in _progress(dirs, "rcbht verify")]
@@ -267,20 +251,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
         return cmd_evaluate_protocol(args)
     if not args.train or not args.test:
-        raise _error("--train and --test are required (unless --protocol)")
+        raise CommandError("--train and --test are required (unless --protocol)")
     for prof in args.profile:
         if prof not in PROFILES:
-            raise _error(f"--profile: unknown profile {prof!r}; choose from "
-                         f"{', '.join(PROFILES)}")
-    train = _trial_dirs(args.train)
-    test = _trial_dirs(args.test)
+            raise CommandError(f"--profile: unknown profile {prof!r}; choose from "
+                                f"{', '.join(PROFILES)}")
+    train = find_trial_dirs(args.train)
+    test = find_trial_dirs(args.test)
     labels = _labels(args, list(train) + list(test))
     try:
         report = evaluate(train, test, labels, args.profile, args.train_successes,
                           args.train_failures, args.llb_source, args.train_source,
                           progress=lambda xs: _progress(xs, "rcbht evaluate"))
     except (EvaluationError, TrainingError, SVLError) as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     md = report_markdown(report)
     print(md)
     if args.out:

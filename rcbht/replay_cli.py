@@ -7,11 +7,7 @@ import argparse
 import json
 from pathlib import Path
 
-
-def _error(msg: str):
-    from rcbht.cli import CommandError
-
-    return CommandError(msg)
+from rcbht.cli import CommandError
 
 
 def _format(v, t0: float) -> str:
@@ -25,16 +21,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from rcbht.trial import TrialFormatError, read_trial
 
     if not args.speed >= 0:
-        raise _error(f"--speed {args.speed}: must be >= 0 (0 = as fast as possible)")
+        raise CommandError(f"--speed {args.speed}: must be >= 0 (0 = as fast as possible)")
     try:
         model = PRCBHT.load(args.model) if args.model else load_bundled()
     except ModelError as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     trial_dir = Path(args.trial_dir)
     try:
         trial = read_trial(trial_dir)
     except (TrialFormatError, FileNotFoundError, ValueError) as exc:
-        raise _error(str(exc).splitlines()[0] or f"{trial_dir}: unreadable trial") from None
+        raise CommandError(str(exc).splitlines()[0] or f"{trial_dir}: unreadable trial") from None
     t0 = float(trial.time_s[0])
     if not args.json:
         print(f"{trial.name}: {trial.n_samples} samples, {trial.t_end_s - t0:.3f} s, "
@@ -48,9 +44,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
         res = replay(trial, model, speed=args.speed, on_change=show,
                      on_gap="flag" if args.flag_gaps else "error")
     except SampleError as exc:
-        raise _error(f"{trial_dir}: {exc}") from None
+        raise CommandError(f"{trial_dir}: {exc}") from None
     except AnalysisError as exc:
-        raise _error(str(exc).splitlines()[0]) from None
+        raise CommandError(str(exc).splitlines()[0]) from None
     final = res.final
     us = res.update_s * 1e6
     if args.json:

@@ -14,16 +14,13 @@ import sys
 from importlib import resources
 from pathlib import Path
 
+from rcbht.cli import CommandError, find_trial_dirs
+
 BUNDLED_VERIFIER = "models/verifier_default.json"
 BUNDLED_VERIFIER_COMMAND = (
     "rcbht train --model-type verifier ../shared/data/hiro_sim ../shared/data/real_hiro "
     "--out rcbht/models/verifier_default.json")
 
-
-def _error(msg: str):
-    from rcbht.cli import CommandError
-
-    return CommandError(msg)
 
 
 def bundled_verifier_path() -> Path:
@@ -47,18 +44,6 @@ def is_verifier_model(path: Path) -> bool:
         return False
     return isinstance(head, dict) and head.get("format") == FORMAT_NAME
 
-
-def _trial_dirs(paths) -> list[Path]:
-    from rcbht.trial import find_trials
-
-    try:
-        dirs = find_trials(paths)
-    except FileNotFoundError as exc:
-        raise _error(str(exc)) from None
-    if not dirs:
-        raise _error(f"no trial folder (holding R_Torques.dat or Torques.dat) under: "
-                     f"{', '.join(map(str, paths))}")
-    return dirs
 
 
 def _groups_for(dirs: list[Path]) -> list[int]:
@@ -114,19 +99,20 @@ def cmd_train_verifier(args: argparse.Namespace) -> int:
     from rcbht.evaluation import EvaluationError, discover_manifests, read_labels
     from rcbht.verifier import SnapVerifier
 
-    dirs = _trial_dirs(args.trial_dirs)
+    dirs = find_trial_dirs(args.trial_dirs)
     paths = args.labels or discover_manifests(dirs)
     if not paths:
-        raise _error("--labels: the verifier needs labels (a CSV with columns trial_id,label; "
-                     "none given and no manifest.csv beside the trial folders)")
+        raise CommandError("--labels: the verifier needs labels (a CSV with columns "
+                           "trial_id,label; none given and no manifest.csv beside the trial "
+                           "folders)")
     try:
         labels = read_labels(paths)
     except EvaluationError as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     missing = [d.name for d in dirs if d.name not in labels]
     if missing:
-        raise _error(f"--labels: no label for trial {missing[0]!r} "
-                     f"({len(missing)} unlabelled)")
+        raise CommandError(f"--labels: no label for trial {missing[0]!r} "
+                            f"({len(missing)} unlabelled)")
     mats, skipped = _matrices(dirs, None, "rcbht train")
     keep = [i for i, m in enumerate(mats) if m is not None]
     for d, why in skipped:
@@ -140,7 +126,7 @@ def cmd_train_verifier(args: argparse.Namespace) -> int:
                   ["success" if labels[dirs[i].name].success else "failure" for i in keep],
                   [groups[i] for i in keep])
     except ValueError as exc:
-        raise _error(str(exc)) from None
+        raise CommandError(str(exc)) from None
     model.meta_ = {"trained_on": sorted(dirs[i].name for i in keep),
                    "skipped": [str(d.name) for d, _ in skipped],
                    "command": " ".join(["rcbht", *sys.argv[1:]])}
@@ -165,12 +151,12 @@ def cmd_verify_verifier(args: argparse.Namespace, model_path: Path) -> int:
     try:
         model = SnapVerifier.load(model_path)
     except ModelFormatError as exc:
-        raise _error(str(exc)) from None
-    dirs = _trial_dirs(args.trial_dirs)
+        raise CommandError(str(exc)) from None
+    dirs = find_trial_dirs(args.trial_dirs)
     mats, skipped = _matrices(dirs, model.profile, "rcbht verify")
     if skipped:
         d, why = skipped[0]
-        raise _error(why if str(d) in why else f"{d}: {why}")
+        raise CommandError(why if str(d) in why else f"{d}: {why}")
     explain = getattr(args, "explain", False)
     top_k = int(getattr(args, "top", 8) or 8) if (explain or args.plot) else 0
     results = model.verify(mats, top_k=top_k)
@@ -241,12 +227,13 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
     splits = tuple(args.splits or SPLITS)
     for s in splits:
         if not (root / s / "manifest.csv").is_file():
-            raise _error(f"{root / s / 'manifest.csv'}: no such manifest (--shared / --splits)")
+            raise CommandError(
+                f"{root / s / 'manifest.csv'}: no such manifest (--shared / --splits)")
     variants = tuple(args.variants or VARIANTS)
     bad = [v for v in variants if v not in VARIANTS + OPTIONAL_VARIANTS]
     if bad:
-        raise _error(f"--variants: unknown {bad[0]!r}; choose from "
-                     f"{', '.join(VARIANTS + OPTIONAL_VARIANTS)}")
+        raise CommandError(f"--variants: unknown {bad[0]!r}; choose from "
+                            f"{', '.join(VARIANTS + OPTIONAL_VARIANTS)}")
     cfg = ProtocolConfig(outer_folds=args.folds, source=args.matrices, variants=variants,
                          progress=sys.stderr.isatty())
     if args.prcbht_profiles is not None:
