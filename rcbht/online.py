@@ -407,6 +407,9 @@ class OnlineVerifier:
         rank = self.profile.primitives.domain_rank
         self._top = np.full((6, rank), -np.inf)
         self._bottom = np.full((6, rank), np.inf)
+        self._top0 = [-math.inf] * 6  # self._top[:, 0] and self._bottom[:, -1] as floats
+        self._bottom1 = [math.inf] * 6
+        self._busy: set[str] = set()  # states with belief work pending
         self._state_times: list[float] = [float(t0_s)]
         self._llbs: list[np.ndarray] = [np.zeros((0, 17))] * 6
         self._traces = {st: _StateTrace(st) for st in STATES}
@@ -533,12 +536,18 @@ class OnlineVerifier:
         self._y[i] = w
         self.n += 1
         # running k largest (ascending) and k smallest values per axis, for the axis domain
-        for a in np.flatnonzero(w > self._top[:, 0]).tolist():
-            self._top[a, 0] = w[a]
-            self._top[a].sort()
-        for a in np.flatnonzero(w < self._bottom[:, -1]).tolist():
-            self._bottom[a, -1] = w[a]
-            self._bottom[a].sort()
+        # (plain floats: two NumPy comparisons per sample cost more than six float ones)
+        wl = w.tolist()
+        top0, bot1 = self._top0, self._bottom1
+        for a in range(6):
+            if wl[a] > top0[a]:
+                self._top[a, 0] = wl[a]
+                self._top[a].sort()
+                top0[a] = float(self._top[a, 0])
+            if wl[a] < bot1[a]:
+                self._bottom[a, -1] = wl[a]
+                self._bottom[a].sort()
+                bot1[a] = float(self._bottom[a, -1])
         for j in self._seg.push(i, self._t, self._y):
             self._dirty.add(j)
         self._schedule()
@@ -701,9 +710,10 @@ class OnlineVerifier:
                 if i0 >= k:
                     continue
             tr.redo[a] = i0 if tr.redo[a] < 0 else min(tr.redo[a], i0)
+            self._busy.add(s)
 
     def _pending(self) -> bool:
-        return any(tr.busy() for tr in self._traces.values())
+        return bool(self._busy)
 
     def _work_chunk(self) -> None:
         """One bounded unit of belief re-derivation: the first pending (state, axis), from its
@@ -714,9 +724,9 @@ class OnlineVerifier:
         observations only) and from then on to the last sample (new samples included). When a
         state has no axis pending any more, its key product is recomputed once."""
         for s in STATES:
-            tr = self._traces[s]
-            if not tr.busy():
+            if s not in self._busy:
                 continue
+            tr = self._traces[s]
             axes = [a for a in range(6) if tr.redo[a] >= 0]
             if axes:
                 self._chunk(s, tr, axes[0])
@@ -733,6 +743,7 @@ class OnlineVerifier:
                 tr.runmax[:] = np.maximum(b.max(axis=0), 0.0) if k else 0.0
                 tr.kp_stale = False
                 tr.version += 1
+            self._busy.discard(s)
             return
 
     def _flush(self) -> None:
