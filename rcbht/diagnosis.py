@@ -45,7 +45,6 @@ import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from rcbht.features import AXES, FeatureExtractor, TaxonomyMatrices, feature_names, state_windows
+from rcbht.writers import write_json_atomic
 
 FORMAT_NAME = "snapsense.rcbht.DeviationDiagnoser"
 FORMAT_VERSION = 1
@@ -579,19 +579,7 @@ class DeviationDiagnoser:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write plain JSON (temporary file, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                json.dump(self.to_json(), fh, indent=1)
-                fh.write("\n")
-            os.chmod(tmp, 0o644)  # mkstemp's 0600 is not meant for a model file
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_json_atomic(path, self.to_json())
 
     @classmethod
     def from_json(cls, data: Mapping, source: str = "model") -> DeviationDiagnoser:

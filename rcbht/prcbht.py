@@ -23,7 +23,6 @@ import hashlib
 import itertools
 import json
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -37,6 +36,7 @@ from rcbht.prcbht_settings import CV_GRID, DEFAULT_PROFILE, PRCBHTSettings, get_
 from rcbht.state_llbs import STATES, LLBTrial, StateObservations, observe, read_octave_llbs
 from rcbht.svl import SVLError, Verdict, fit_thresholds, verdict
 from rcbht.training import StateTables, TrainingError, shipped_tables, train_tables
+from rcbht.writers import write_json_atomic
 
 FORMAT = "snapsense-prcbht"
 FORMAT_VERSION = 1
@@ -276,18 +276,7 @@ class PRCBHT:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the model as plain JSON (temporary file, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                json.dump(self.to_json(), fh, indent=1)
-                fh.write("\n")
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_json_atomic(path, self.to_json())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> PRCBHT:

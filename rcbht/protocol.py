@@ -24,7 +24,6 @@ import csv
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -33,6 +32,7 @@ import numpy as np
 
 from rcbht.features import FeatureExtractor, TaxonomyMatrices, feature_names
 from rcbht.verifier import SnapVerifier, parse_label
+from rcbht.writers import write_atomic
 
 SPLITS = ("hiro_sim", "real_hiro")
 VARIANTS = ("full", "no_state_features", "mating_cut", "equal_length")
@@ -780,11 +780,4 @@ def attach_labels(report: dict, data_root: Path) -> None:
 
 
 def write_json(report: Mapping, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as handle:
-        json.dump(report, handle, indent=1, default=float)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(report, indent=1, default=float))

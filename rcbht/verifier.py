@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from rcbht.features import (
     feature_group,
     feature_names,
 )
+from rcbht.writers import write_atomic
 
 FORMAT_NAME = "snapsense.rcbht.SnapVerifier"
 FORMAT_VERSION = 1
@@ -691,21 +691,7 @@ class SnapVerifier:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the model as plain JSON (temporary file, then rename)."""
-        path = Path(path)
-        data = json.dumps(self.to_dict(), allow_nan=False)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as handle:
-                handle.write(data)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a model file is for everyone
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_atomic(path, json.dumps(self.to_dict(), allow_nan=False))
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "model") -> SnapVerifier:

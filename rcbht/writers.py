@@ -7,6 +7,7 @@ the same matrix).  Sections: A.1/A.2 primitives and compositions, A.3/A.4 behavi
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 from collections.abc import Sequence
@@ -30,21 +31,36 @@ def _mc_letter(code: float) -> str:
 # Atomic file output
 
 
+def _usual_file_mode() -> int:
+    """The mode ``open()`` would give a new file (0o666 less the umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def write_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename, so
-    a reader never sees a half-written file; parent folders are created."""
+    a reader never sees a half-written file; parent folders are created.  The file gets the
+    usual mode (mkstemp's 0600 is not meant for output others read)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="ascii", newline="") as fh:
             fh.write(text)
+        os.chmod(tmp, _usual_file_mode())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
     return path
+
+
+def write_json_atomic(path: str | os.PathLike, obj) -> Path:
+    """:func:`write_atomic` of ``obj`` as plain JSON (indent 1, ASCII, final newline): the
+    format of the model files."""
+    return write_atomic(path, json.dumps(obj, indent=1) + "\n")
 
 
 def output_name(kind: str, axis: str, arm: str = "R") -> str:
