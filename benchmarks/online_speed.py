@@ -2,10 +2,12 @@
 
 Prints ONE JSON line: ``update_median_us`` and ``update_p99_us`` (wall time per update, the
 control loop's view; targets: median <= 100 us, p99 <= 1 ms at a 5 ms control period), the same
-as thread CPU time (``update_cpu_median_us``, ``update_cpu_p99_us``: what the verifier costs
-without the preemptions of a shared machine), ``update_max_us``, ``finalize_median_ms``,
-``n_updates``, ``n_trials``, ``batch_median_ms`` (``PRCBHT.predict`` of the same trials, for
-comparison, in the same process) and the machine's ``load_avg_1min``.
+as thread CPU time (``update_cpu_median_us``, ``update_cpu_p99_us``, ``update_cpu_p999_us``,
+``update_cpu_max_us``: ``time.thread_time_ns`` around each update, what the verifier costs
+without the preemptions of a shared machine), the share of updates over 1 ms of wall and of
+CPU time (``share_over_1ms_wall``, ``share_over_1ms_cpu``), ``update_max_us``,
+``finalize_median_ms``, ``n_updates``, ``n_trials``, ``batch_median_ms`` (``PRCBHT.predict`` of
+the same trials, for comparison, in the same process) and the machine's ``load_avg_1min``.
 
 Trials: every ``--every``-th trial (sorted) of ``$SNAPSENSE_SHARED/data`` or
 ``<repo>/../shared/data``, else the shipped fixtures. The model is the bundled one.
@@ -91,6 +93,10 @@ def main(argv: list[str] | None = None) -> int:
         "update_p99_us": round(float(np.percentile(wall, 99)), 1),
         "update_cpu_median_us": round(float(np.median(cpu)), 1),
         "update_cpu_p99_us": round(float(np.percentile(cpu, 99)), 1),
+        "update_cpu_p999_us": round(float(np.percentile(cpu, 99.9)), 1),
+        "update_cpu_max_us": round(float(cpu.max()), 1),
+        "share_over_1ms_wall": round(float((wall > 1000.0).mean()), 5),
+        "share_over_1ms_cpu": round(float((cpu > 1000.0).mean()), 5),
         "update_max_us": round(float(wall.max()), 1),
         "finalize_median_ms": round(1e3 * statistics.median(fins), 2),
         "batch_median_ms": round(1e3 * statistics.median(batch), 2),
