@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pivot.sweep import SweepError, read_manifest
+from pivot.sweep import SweepError, read_manifest, usual_file_mode, write_atomic
 
 AXES = (("dx_m", "dx [mm]", 1e3), ("dy_m", "dy [mm]", 1e3), ("dyaw_rad", "dyaw [deg]",
                                                              180.0 / math.pi))
@@ -144,7 +144,9 @@ def evaluate_sweep(
             raise SweepError(f"{folder}: listed in the manifest but missing; re-run the sweep")
 
     model = SnapVerifier(random_state=seed)
-    model.fit([folders[i] for i in train_idx], [outcomes[i] for i in train_idx])
+    # the simulator's failed state of the training trials teaches the failed-state head
+    model.fit([folders[i] for i in train_idx], [outcomes[i] for i in train_idx],
+              failed_states=[usable[i]["failed_state"] or None for i in train_idx])
     results = _verify(model, [folders[i] for i in test_idx], progress)
     verdicts = []
     for i, res in zip(test_idx, results, strict=True):
@@ -174,11 +176,11 @@ def evaluate_sweep(
     out = Path(out_dir) if out_dir is not None else sweep_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     model.save(out / "model.json")
-    _write_atomic(out / "predictions.csv", _predictions_csv(verdicts).encode())
+    write_atomic(out / "predictions.csv", _predictions_csv(verdicts).encode())
     plot_envelope([_row_point(r) for r in usable], verdicts, out / "envelope.png")
     report.files = {"report": str(out / "report.json"), "predictions": str(out / "predictions.csv"),
                     "envelope": str(out / "envelope.png"), "model": str(out / "model.json")}
-    _write_atomic(out / "report.json", (json.dumps(report.to_json(), indent=2) + "\n").encode())
+    write_atomic(out / "report.json", (json.dumps(report.to_json(), indent=2) + "\n").encode())
     return report
 
 
@@ -266,30 +268,12 @@ def plot_envelope(points: Sequence[tuple[float, float, float, str, int]],
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=120)
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, usual_file_mode())
         os.replace(tmp, path)
     finally:
         plt.close(fig)
         Path(tmp).unlink(missing_ok=True)
     return path
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def format_report(report: SweepReport) -> str:

@@ -387,7 +387,7 @@ class SweepFolder:
                 raise SweepError(f"{self.root} holds another sweep ({detail}); "
                                  "use a new --out or the same arguments")
         if not plan_path.exists() or json.loads(plan_path.read_text()) != wanted:
-            _write_atomic(plan_path, (json.dumps(wanted, indent=2) + "\n").encode())
+            write_atomic(plan_path, (json.dumps(wanted, indent=2) + "\n").encode())
         shutil.rmtree(self.root / PARTIAL_DIR, ignore_errors=True)
         (self.root / CRASHED_DIR).mkdir(exist_ok=True)
         for stale in (self.root / CRASHED_DIR).glob(".*.tmp"):
@@ -444,7 +444,7 @@ class SweepFolder:
             record = {"spec": spec.to_json(), "error": output.error,
                       "traceback": output.traceback, "host": output.host,
                       "wall_s": _rounded(output.wall_s)}
-            _write_atomic(self.crash_path(spec), (json.dumps(record, indent=2) + "\n").encode())
+            write_atomic(self.crash_path(spec), (json.dumps(record, indent=2) + "\n").encode())
             return TrialRow(spec, "crashed", error=output.error, wall_s=output.wall_s)
         partial = self.root / PARTIAL_DIR / spec.trial_id
         shutil.rmtree(partial, ignore_errors=True)
@@ -469,13 +469,13 @@ class SweepFolder:
         writer.writeheader()
         for row in ordered:
             writer.writerow(row.as_dict(hooks))
-        _write_atomic(self.root / MANIFEST_NAME, buf.getvalue().encode())
+        write_atomic(self.root / MANIFEST_NAME, buf.getvalue().encode())
         labels = io.StringIO()
         labels.write("trial_id,label\n")
         for row in ordered:
             if row.status == "ok":
                 labels.write(f"{row.spec.trial_id},{row.outcome}\n")
-        _write_atomic(self.root / LABELS_NAME, labels.getvalue().encode())
+        write_atomic(self.root / LABELS_NAME, labels.getvalue().encode())
         return self.root / MANIFEST_NAME
 
 
@@ -487,19 +487,22 @@ def _rounded(seconds: float) -> float | None:
     return None if math.isnan(seconds) else round(seconds, 3)
 
 
-def _umask() -> int:
+def usual_file_mode() -> int:
+    """The mode ``open()`` would give a new file (0o666 less the umask); mkstemp makes 0600."""
     mask = os.umask(0)
     os.umask(mask)
-    return mask
+    return 0o666 & ~mask
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` (parents created) through a temporary file in the same folder
+    and a rename, with the usual file mode: a reader never sees a half-written file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
+        os.chmod(tmp, usual_file_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
