@@ -5,7 +5,9 @@ data, between an L2-regularised logistic regression and gradient-boosted trees (
 calibrates the chosen model's score with Platt scaling fitted on out-of-fold scores, and refits
 it on all trials. A failed-state head (per-state prefix models, trained on the features of the
 states up to Rotation, Snap, Mating) gives the per-state success belief and names the failed
-state. `save`/`load` write plain JSON holding every learned number; predictions are always made
+state; given failed-state labels at fit time, a class-balanced multinomial logistic
+regression (temperature-calibrated, masked to the states the trial reached) names it instead.
+`save`/`load` write plain JSON holding every learned number; predictions are always made
 from those numbers (the same code path before and after a round trip), so a loaded model gives
 bit-identical probabilities.
 
@@ -35,7 +37,8 @@ from rcbht.features import (
 from rcbht.writers import write_atomic
 
 FORMAT_NAME = "snapsense.rcbht.SnapVerifier"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # 1: no learned failed-state head (the rule names the state)
 VERIFIED_STATES: tuple[str, ...] = ("Rotation", "Snap", "Mating")
 
 
@@ -280,6 +283,109 @@ def _prcbht_from_json(data: Mapping):
     return model
 
 
+# ---- the learned failed-state head -------------------------------------------------------
+
+
+def parse_failed_state(value) -> str | None:
+    """'Rotation' | 'Snap' | 'Mating' | None from a label such as "2 Rotation" or "Mating"
+    (manifests' failed_state column); empty or unknown -> None."""
+    if value is None:
+        return None
+    low = str(value).strip().lower()
+    if "insertion" in low:  # the state files' name for Snap
+        return "Snap"
+    for state in VERIFIED_STATES:
+        if state.lower() in low:
+            return state
+    return None
+
+
+def _softmax(z: np.ndarray) -> np.ndarray:
+    z = z - z.max(axis=1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=1, keepdims=True)
+
+
+def _head_logits(head: Mapping, X: np.ndarray) -> np.ndarray:
+    z = (np.atleast_2d(np.asarray(X, float)) - np.asarray(head["mean"])) / np.asarray(
+        head["scale"])
+    return (z @ np.asarray(head["coef"]).T + np.asarray(head["intercept"])) / float(
+        head["temperature"])
+
+
+def _fit_softmax(X: np.ndarray, y: np.ndarray, C: float):
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.preprocessing import StandardScaler
+
+    scaler = StandardScaler().fit(X)
+    scaler.scale_ = np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
+    lr = LogisticRegression(C=C, class_weight="balanced", max_iter=2000)
+    lr.fit(scaler.transform(X), y)
+    coef, intercept = lr.coef_, lr.intercept_
+    if coef.shape[0] == 1:  # two classes: sklearn keeps one row; as a softmax, (-w/2, +w/2)
+        coef = np.vstack([-0.5 * coef[0], 0.5 * coef[0]])
+        intercept = np.array([-0.5 * intercept[0], 0.5 * intercept[0]])
+    return {"classes": [str(c) for c in lr.classes_], "mean": scaler.mean_.tolist(),
+            "scale": scaler.scale_.tolist(), "coef": coef.tolist(),
+            "intercept": intercept.tolist(), "temperature": 1.0}
+
+
+def _fit_temperature(logits: np.ndarray, y_idx: np.ndarray) -> float:
+    """Temperature T minimising the out-of-fold log loss of softmax(logits / T)."""
+    from scipy.optimize import minimize_scalar
+
+    def loss(log_t: float) -> float:
+        p = _softmax(logits / math.exp(log_t))
+        return -float(np.mean(np.log(np.clip(p[np.arange(len(y_idx)), y_idx], 1e-12, None))))
+
+    return float(math.exp(minimize_scalar(loss, bounds=(-3.0, 3.0), method="bounded").x))
+
+
+def fit_failed_state_head(X: np.ndarray, states: Sequence[str | None], C: float = 0.1,
+                          seed: int = 0) -> dict | None:
+    """A class-balanced, L2-regularised multinomial logistic regression naming the failed
+    state from the features of a failed trial, temperature-calibrated on out-of-fold logits.
+
+    Only states labelled at least twice become classes (the rule names the others); None
+    when fewer than one such class exists.
+    """
+    labels = np.asarray([s if s in VERIFIED_STATES else "" for s in states], dtype=object)
+    counts = {s: int(np.sum(labels == s)) for s in VERIFIED_STATES}
+    classes = [s for s in VERIFIED_STATES if counts[s] >= 2]
+    if not classes:
+        return None
+    keep = np.isin(labels, classes)
+    Xk, yk = np.asarray(X, float)[keep], labels[keep].astype(str)
+    if len(classes) == 1:  # one learnable state: it is the head's only answer
+        return {"classes": classes, "mean": [0.0] * X.shape[1], "scale": [1.0] * X.shape[1],
+                "coef": [[0.0] * X.shape[1]], "intercept": [0.0], "temperature": 1.0,
+                "counts": counts, "C": float(C)}
+    from sklearn.model_selection import StratifiedKFold
+
+    k = min(4, min(counts[s] for s in classes))
+    logits = np.zeros((len(yk), len(classes)))
+    for train, test in StratifiedKFold(k, shuffle=True, random_state=seed).split(Xk, yk):
+        fold = _fit_softmax(Xk[train], yk[train], C)
+        part = _head_logits(fold, Xk[test])
+        idx = [fold["classes"].index(c) if c in fold["classes"] else None for c in classes]
+        logits[test] = np.column_stack([part[:, i] if i is not None else np.full(len(test), -30.0)
+                                        for i in idx])
+    head = _fit_softmax(Xk, yk, C)
+    head["temperature"] = _fit_temperature(logits, np.asarray([classes.index(c) for c in yk]))
+    head.update(counts=counts, C=float(C))
+    return head
+
+
+def failed_state_proba(head: Mapping, X: np.ndarray, reached: np.ndarray) -> np.ndarray:
+    """(n, len(head classes)) calibrated probabilities, zero for states not reached
+    (`reached`: (n, 4) booleans, Approach..Mating), renormalised over the reached ones."""
+    p = _softmax(_head_logits(head, X))
+    cols = [STATES.index(c) for c in head["classes"]]
+    p = p * np.asarray(reached, bool)[:, cols]
+    total = p.sum(axis=1, keepdims=True)
+    return np.divide(p, total, out=np.zeros_like(p), where=total > 0)
+
+
 # ---- fitting -------------------------------------------------------------------------------
 
 
@@ -485,11 +591,15 @@ class SnapVerifier:
         return _with_block(prefix, _prcbht_block(_prcbht_from_json(self.prcbht_), mats))
 
     # -- fit
-    def fit(self, trials: Sequence, labels: Sequence, groups: Sequence | None = None):
+    def fit(self, trials: Sequence, labels: Sequence, groups: Sequence | None = None,
+            failed_states: Sequence | None = None):
         """Fit on trials (TaxonomyMatrices / Trial / folder) with success/failure labels.
 
         `groups`: trials sharing a group (near-duplicate runs, aliases) are never split
         between the inner folds; default: every trial its own group.
+        `failed_states`: optional per-trial failed state of the failures ("Rotation" |
+        "Snap" | "Mating" | None, or manifest text such as "2 Rotation"); given, a learned
+        head names the failed state (else the rule of `failed_state_from`).
         """
         if len(trials) != len(labels):
             raise ValueError(f"{len(trials)} trials but {len(labels)} labels")
@@ -502,13 +612,16 @@ class SnapVerifier:
                                              self.random_state)
             self.prcbht_ = model.to_json()
             prefix = _with_block(prefix, block)
-        return self.fit_features(prefix, labels, groups)
+        return self.fit_features(prefix, labels, groups, failed_states)
 
     def fit_features(
-        self, prefix: Mapping[int, np.ndarray], labels: Sequence, groups: Sequence | None = None
+        self, prefix: Mapping[int, np.ndarray], labels: Sequence, groups: Sequence | None = None,
+        failed_states: Sequence | None = None,
     ):
         """Fit from precomputed `prefix_features` (lets the protocol reuse features)."""
         y = np.asarray([parse_label(v) for v in labels], dtype=int)
+        if failed_states is not None and len(failed_states) != len(y):
+            raise ValueError(f"{len(y)} labels but {len(failed_states)} failed states")
         if len(y) == 0:
             raise ValueError("no training trials")
         if len(np.unique(y)) < 2:
@@ -521,9 +634,9 @@ class SnapVerifier:
             raise ValueError("features contain NaN or infinite values")
         with _single_thread(), sklearn.config_context(assume_finite=True,
                                                       skip_parameter_validation=True):
-            return self._fit_features(prefix, y, groups)
+            return self._fit_features(prefix, y, groups, failed_states)
 
-    def _fit_features(self, prefix, y, groups):
+    def _fit_features(self, prefix, y, groups, failed_states=None):
         g = np.asarray(groups if groups is not None else np.arange(len(y)))
         cols = self._columns()
         X = np.asarray(prefix[4], float)[:, cols]
@@ -572,6 +685,12 @@ class SnapVerifier:
                 "scorer": _fit_scorer(head_cand, Xn, y, self.random_state),
                 "calibration": [float(hcal[0]), float(hcal[1])],
             }
+        self.failed_state_head_ = None
+        if failed_states is not None:
+            fails = np.flatnonzero(y == 0)
+            self.failed_state_head_ = fit_failed_state_head(
+                X[fails], [parse_failed_state(failed_states[i]) for i in fails],
+                seed=self.random_state)
         names = self._all_names()
         self.feature_names_ = [names[i] for i in cols]
         self.columns_ = cols.tolist()
@@ -628,6 +747,28 @@ class SnapVerifier:
                 return state
         return "Mating"
 
+    def failed_states_features(self, X_full: np.ndarray, reached: np.ndarray,
+                               beliefs: np.ndarray, success: Sequence[bool]) -> list[str | None]:
+        """Failed state per trial: the learned head's most probable reached state, or the
+        rule of `failed_state_from` where the model has no head, where the rule names a state
+        labelled only once in training (too rare to learn), or where none of the head's
+        states was reached."""
+        reached = np.atleast_2d(np.asarray(reached, bool))
+        rule = [self.failed_state_from(r, b, s)
+                for r, b, s in zip(reached, beliefs, success, strict=True)]
+        head = getattr(self, "failed_state_head_", None)
+        if head is None:
+            return rule
+        X = np.atleast_2d(np.asarray(X_full, float))[:, self.columns_]
+        p = failed_state_proba(head, X, reached)
+        out = []
+        for k, name in enumerate(rule):
+            if name is None or head["counts"].get(name) == 1 or p[k].sum() == 0:
+                out.append(name)
+            else:
+                out.append(head["classes"][int(np.argmax(p[k]))])
+        return out
+
     def verify(self, trials: Sequence, top_k: int = 0) -> list[dict]:
         """Per trial: verdict, failed_state, per-state beliefs and (top_k>0) contributions."""
         self._check_fitted()
@@ -637,17 +778,20 @@ class SnapVerifier:
             beliefs = self.state_beliefs_features(prefix)
         names = feature_names()
         i_reached = [names.index(f"{s}.reached") for s in STATES]
+        reached_all = np.asarray(prefix[4], float)[:, i_reached] > 0.5
+        success_all = beliefs[:, 2] >= self.threshold_
+        failed = self.failed_states_features(prefix[4], reached_all, beliefs, success_all)
         results = []
         for k, m in enumerate(mats):
             p = float(beliefs[k, 2])
-            success = p >= self.threshold_
-            reached = [bool(prefix[4][k, i] > 0.5) for i in i_reached]
+            success = bool(success_all[k])
+            reached = [bool(v) for v in reached_all[k]]
             res = {
                 "trial": m.name,
                 "verdict": "success" if success else "failure",
                 "p_success": p,
                 "threshold": float(self.threshold_),
-                "failed_state": self.failed_state_from(reached, beliefs[k], success),
+                "failed_state": failed[k],
                 "beliefs": {s: float(beliefs[k, j]) for j, s in enumerate(VERIFIED_STATES)},
                 "states_reached": [s for s, r in zip(STATES, reached, strict=True) if r],
             }
@@ -683,6 +827,7 @@ class SnapVerifier:
             "calibration": self.calibration_,
             "threshold": self.threshold_,
             "state_heads": self.state_heads_,
+            "failed_state_head": getattr(self, "failed_state_head_", None),
             "n_train": self.n_train_,
             "class_counts": self.class_counts_,
             "meta": getattr(self, "meta_", {}),
@@ -698,10 +843,11 @@ class SnapVerifier:
         fmt = data.get("format") if isinstance(data, Mapping) else None
         if fmt != FORMAT_NAME:
             raise ModelFormatError(f"{source}: not a SnapVerifier model file (format {fmt!r})")
-        if data.get("format_version") != FORMAT_VERSION:
+        if data.get("format_version") not in READABLE_VERSIONS:
             raise ModelFormatError(
                 f"{source}: SnapVerifier format version {data.get('format_version')!r} is not "
-                f"supported (this code reads version {FORMAT_VERSION})")
+                f"supported (this code reads versions "
+                f"{', '.join(map(str, READABLE_VERSIONS))})")
         p = data["params"]
         model = cls(
             model_type=p["model_type"], lr_Cs=tuple(p["lr_Cs"]),
@@ -721,6 +867,8 @@ class SnapVerifier:
         model.calibration_ = list(data["calibration"])
         model.threshold_ = float(data["threshold"])
         model.state_heads_ = dict(data["state_heads"])
+        # version 1 files have no learned failed-state head: the rule names the state
+        model.failed_state_head_ = data.get("failed_state_head")
         model.n_train_ = data["n_train"]
         model.class_counts_ = data["class_counts"]
         model.meta_ = dict(data.get("meta", {}))

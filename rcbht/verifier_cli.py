@@ -94,6 +94,13 @@ def add_verifier_train_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="(verifier) random seed (folds, trees)")
 
 
+def _failed_states_for(labels: dict, names: list[str]) -> list[str | None] | None:
+    """The labels' failed states (from an optional ``failed_state`` column), or None when no
+    trial has one (the verifier then names the failed state by its rule)."""
+    states = [labels[n].failed_state for n in names]
+    return states if any(states) else None
+
+
 def cmd_train_verifier(args: argparse.Namespace) -> int:
     """``rcbht train --model-type verifier TRIAL_DIR... [--labels CSV] --out MODEL.json``."""
     from rcbht.evaluation import EvaluationError, discover_manifests, read_labels
@@ -124,7 +131,8 @@ def cmd_train_verifier(args: argparse.Namespace) -> int:
     try:
         model.fit([mats[i] for i in keep],
                   ["success" if labels[dirs[i].name].success else "failure" for i in keep],
-                  [groups[i] for i in keep])
+                  [groups[i] for i in keep],
+                  failed_states=_failed_states_for(labels, [dirs[i].name for i in keep]))
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     model.meta_ = {"trained_on": sorted(dirs[i].name for i in keep),

@@ -39,6 +39,18 @@ def _write_trial(folder: Path, kind: str, seed: int) -> Path:
         w[:, 2] += 25.0 * pulse + 4.0 * _smooth_step(t, snap_t, 0.02)
         w[:, 4] += 3.0 * pulse
         states = [0.0, 2.0 + jitter, 4.0 + jitter, 5.0 + jitter]
+    elif kind in ("stall", "wobble"):  # every state entered, no snap: two kinds of failure
+        t_end = 8.0 + rng.uniform(0, 0.5)
+        t = np.arange(0.0, t_end + 1e-9, DT)
+        w = 0.05 * rng.standard_normal((t.size, 6))
+        contact = _smooth_step(t, 2.0 + jitter, 0.05)
+        w[:, 0] += 2.0 * contact
+        w[:, 2] += 8.0 * contact
+        if kind == "wobble":  # the snap stage fights back: a strong torque wobble from 4 s
+            late = _smooth_step(t, 4.0 + jitter, 0.05)
+            w[:, 3] += 4.0 * np.sin(11 * t) * late
+            w[:, 4] += 5.0 * np.sin(8 * t) * late
+        states = [0.0, 2.0 + jitter, 4.0 + jitter, 5.0 + jitter]
     else:
         w[:, 2] += 6.0 * np.clip(t - 2.0, 0, None) * contact + 2.0 * np.sin(9 * t) * contact
         w[:, 4] += 0.8 * np.sin(7 * t) * contact
@@ -120,6 +132,68 @@ def test_gbt_contributions_add_up_to_the_score(synthetic):
     root = model.scorer_["init"] + model.scorer_["learning_rate"] * sum(
         tr["value"][0] for tr in model.scorer_["trees"])
     assert total + root == pytest.approx(score_raw(model.scorer_, x[None, :])[0], abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def with_failed_states(synthetic):
+    """Successes, jams (never reach Snap: "Rotation"), stalls ("Mating") and wobbles ("Snap")
+    with their failed states; a verifier with a learned failed-state head fitted on them."""
+    root, mats = synthetic["root"], synthetic["mats"]
+    kinds = {"stall": "Mating", "wobble": "Snap"}
+    train = {k: [trial_matrices(_write_trial(root / f"{k}{s}", k, s)) for s in range(5)]
+             for k in kinds}
+    test = {k: [trial_matrices(_write_trial(root / f"test_{k}{s}", k, 300 + s))
+                for s in range(3)] for k in kinds}
+    trials = [mats[p] for p in synthetic["train"]] + train["stall"] + train["wobble"]
+    labels = synthetic["labels"] + ["failure"] * 10
+    failed = [None] * 4 + ["2 Rotation"] * 4 + ["Mating"] * 5 + ["3 Snap"] * 5
+    model = SnapVerifier(model_type="logistic_regression", inner_folds=4).fit(
+        trials, labels, failed_states=failed)
+    return {"model": model, "test": test, "kinds": kinds, "trials": trials}
+
+
+def test_learned_head_names_the_failed_state_of_held_out_failures(synthetic, with_failed_states):
+    model, test = with_failed_states["model"], with_failed_states["test"]
+    head = model.failed_state_head_
+    assert head is not None and sorted(head["classes"]) == ["Mating", "Rotation", "Snap"]
+    for kind, state in with_failed_states["kinds"].items():
+        results = model.verify(test[kind])
+        assert [r["verdict"] for r in results] == ["failure"] * 3
+        assert [r["failed_state"] for r in results] == [state] * 3, kind
+    # the rule alone (no labels) cannot tell the two kinds apart
+    rule = SnapVerifier(model_type="logistic_regression", inner_folds=4).fit(
+        with_failed_states["trials"], ["success"] * 4 + ["failure"] * 14)
+    named = {r["failed_state"] for k in test for r in rule.verify(test[k])}
+    assert len(named) == 1
+    # a jam never reaches Snap: only Rotation (the one state it completed) may be named
+    jam = model.verify([synthetic["mats"][synthetic["jam"]]])[0]
+    assert jam["verdict"] == "failure" and jam["failed_state"] == "Rotation"
+
+
+def test_failed_state_head_masks_unreached_states():
+    from rcbht.verifier import failed_state_proba
+
+    head = {"classes": ["Snap", "Mating"], "mean": [0.0], "scale": [1.0],
+            "coef": [[0.0], [5.0]], "intercept": [0.0, 0.0], "temperature": 1.0}
+    p = failed_state_proba(head, np.array([[1.0], [1.0]]),
+                           np.array([[1, 1, 1, 1], [1, 1, 1, 0]], bool))
+    assert p[0, 1] > 0.9 and p[1].tolist() == [1.0, 0.0]
+
+
+def test_failed_state_head_json_round_trip_and_version_1(with_failed_states, tmp_path):
+    model, test = with_failed_states["model"], with_failed_states["test"]
+    trials = test["stall"] + test["wobble"]
+    loaded = SnapVerifier.load(model.save(tmp_path / "head.json"))
+    assert loaded.to_dict() == json.loads(json.dumps(model.to_dict()))
+    assert model.verify(trials, top_k=3) == loaded.verify(trials, top_k=3)
+    # a version-1 file (before the learned head) loads and names states by the rule
+    old = model.to_dict()
+    old["format_version"] = 1
+    del old["failed_state_head"]
+    v1 = SnapVerifier.from_dict(old)
+    assert v1.failed_state_head_ is None
+    assert [r["p_success"] for r in v1.verify(trials)] == [
+        r["p_success"] for r in model.verify(trials)]
 
 
 def test_trial_folder_without_state_file_is_a_clear_error(synthetic, tmp_path):
