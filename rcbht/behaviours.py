@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .matlab_floats import ieee_div, matlab_max
 from .profiles import BehaviourParams
 
 # LLB codes (Appendix B, deterministic order).
@@ -81,30 +82,11 @@ class LLBStages:
 
 
 # --------------------------------------------------------------------------------------------
-# helpers with MATLAB/IEEE semantics on plain floats
-
-
-def _div(a: float, b: float) -> float:
-    """IEEE division (x/0 = +-Inf, 0/0 = NaN) without Python's ZeroDivisionError."""
-    if b != 0.0:
-        return a / b
-    if a == 0.0 or math.isnan(a):
-        return math.nan
-    return math.copysign(math.inf, a) * math.copysign(1.0, b)
-
-
-def _mmax(a: float, b: float) -> float:
-    """MATLAB ``max(a, b)``: NaN is ignored; on ties the first argument is kept."""
-    if math.isnan(a):
-        return b
-    if math.isnan(b):
-        return a
-    return b if b > a else a
 
 
 def _similar(a: float, b: float, rho: float) -> bool:
     """``computePercentageThresh`` (spec §4.6): sign-blind, scaled by |max(a, b)|."""
-    return abs(abs(a) - abs(b)) <= rho * abs(_mmax(a, b))
+    return abs(abs(a) - abs(b)) <= rho * abs(matlab_max(a, b))
 
 
 def _delete_empty_rows(rows: list[list[float]]) -> list[list[float]]:
@@ -127,8 +109,8 @@ def _pair_row(mc: list[list[float]], i: int, m: int, label: int) -> list[float]:
     return [
         float(label),
         a[_MC_AVG], b[_MC_AVG], (a[_MC_AVG] + b[_MC_AVG]) / 2,
-        a[_MC_RMS], b[_MC_RMS], _mmax(a[_MC_RMS], b[_MC_RMS]),
-        a[_MC_AMP], b[_MC_AMP], _mmax(a[_MC_AMP], b[_MC_AMP]),
+        a[_MC_RMS], b[_MC_RMS], matlab_max(a[_MC_RMS], b[_MC_RMS]),
+        a[_MC_AMP], b[_MC_AMP], matlab_max(a[_MC_AMP], b[_MC_AMP]),
         a[_MC_CLS], b[_MC_CLS],
         a[_MC_T1S], a[_MC_T2E], b[_MC_T1S], b[_MC_T2E],
         (a[_MC_TAVG] + b[_MC_TAVG]) / 2,
@@ -220,10 +202,10 @@ def _merge(rows: list[list[float]], index: int, label: int | None,
     if keep_mc_labels:
         x[COL_RMS2] = y[COL_RMS2]
     else:
-        x[COL_RMS1] = _mmax(x[COL_RMS1], x[COL_RMS2])
-    x[COL_AVG_RMS] = _mmax(x[COL_AVG_RMS], y[COL_AVG_RMS])
+        x[COL_RMS1] = matlab_max(x[COL_RMS1], x[COL_RMS2])
+    x[COL_AVG_RMS] = matlab_max(x[COL_AVG_RMS], y[COL_AVG_RMS])
     x[COL_AMP2] = y[COL_AMP2]
-    x[COL_AVG_AMP] = _mmax(x[COL_AVG_AMP], y[COL_AVG_AMP])
+    x[COL_AVG_AMP] = matlab_max(x[COL_AVG_AMP], y[COL_AVG_AMP])
     if keep_mc_labels:
         x[COL_MC2] = y[COL_MC2]
     else:
@@ -260,7 +242,7 @@ def _r1_time_context_code(rows: list[list[float]], p: BehaviourParams) -> None:
         x, y = rows[index], rows[index + 1]
         if (x[COL_LABEL] != CT and y[COL_LABEL] != CT
                 and x[COL_MC2] not in (8, 10) and y[COL_MC2] not in (8, 10)):
-            a = _div(abs(y[COL_AVG_AMP]), abs(x[COL_AVG_AMP]))
+            a = ieee_div(abs(y[COL_AVG_AMP]), abs(x[COL_AVG_AMP]))
             if a == 0.0 or a == math.inf:
                 raise RefinementHangError(
                     f"refinement R1: amplitude ratio {a} at LLB row {index + 1}; the original "
@@ -268,7 +250,7 @@ def _r1_time_context_code(rows: list[list[float]], p: BehaviourParams) -> None:
             if a > ratio:
                 break
             p1, p2 = _r1_durations(x, y)
-            q = _div(p1, p2)
+            q = ieee_div(p1, p2)
             if q > ratio:
                 _merge(rows, index, None)
                 index += 2
@@ -291,11 +273,11 @@ def _r1_time_context_paper(rows: list[list[float]], p: BehaviourParams) -> None:
         if x[COL_LABEL] in (0, CT) or y[COL_LABEL] in (0, CT):
             index += 1
             continue
-        a = _div(abs(y[COL_AVG_AMP]), abs(x[COL_AVG_AMP]))
+        a = ieee_div(abs(y[COL_AVG_AMP]), abs(x[COL_AVG_AMP]))
         if a == 0.0 or a == math.inf or a > ratio:
             index += 1
             continue
-        q = _div(x[COL_T2E] - x[COL_T1S], y[COL_T2E] - y[COL_T1S])
+        q = ieee_div(x[COL_T2E] - x[COL_T1S], y[COL_T2E] - y[COL_T1S])
         if q > ratio:
             _merge(rows, index, None, p.merge_keeps_mc_labels)
             index += 2

@@ -36,6 +36,7 @@ from rcbht.labels import (
     SNEG,
     SPOS,
 )
+from rcbht.matlab_floats import ieee_div, matlab_max
 from rcbht.profiles import CompositionParams, Profile
 
 MC_COLUMNS = ("actnClass", "avgVal", "rmsVal", "amplitudeVal", "p1lbl", "p2lbl",
@@ -77,15 +78,6 @@ def _ptype(label: float) -> str:
         return _NIMP
     raise CompositionError(f"primitive label {label!r} cannot start a composition "
                            "(the original loops forever)")
-
-
-def _div(a: float, b: float) -> float:
-    """IEEE division as MATLAB does it (x/0 = ±Inf, 0/0 = NaN)."""
-    if b == 0.0:
-        if a == 0.0 or math.isnan(a):
-            return math.nan
-        return math.copysign(math.inf, a) * math.copysign(1.0, b)
-    return a / b
 
 
 # Amplitude kind per (first type, second type): "rise" = |max(second) - min(first)|,
@@ -162,7 +154,7 @@ def pair_primitives(prims: np.ndarray, params: CompositionParams) -> np.ndarray:
         else:
             amplitude = max(x_max, y_max) - min(x_min, y_min)
         if tested:
-            amp_ratio = _div(y_max - y_min, x_max - x_min)
+            amp_ratio = ieee_div(y_max - y_min, x_max - x_min)
             dur_ratio = p2 / p1
             rejected = (amp_ratio == 0.0 or amp_ratio == inf or amp_ratio > amp_hi
                         or amp_ratio < amp_lo or dur_ratio > len_hi or dur_ratio < len_lo)
@@ -195,19 +187,10 @@ def _delete_empty(rows: list[list[float]]) -> list[list[float]]:
     return [r for r in rows if r[CLS] or any(r)]
 
 
-def _mmax(a: float, b: float) -> float:
-    """MATLAB ``max(a, b)``: NaN is ignored."""
-    if math.isnan(a):
-        return b
-    if math.isnan(b):
-        return a
-    return a if a >= b else b
-
-
 def _similar(rows: list[list[float]], i: int, col: int, rho: float) -> bool:
     """``computePercentageThresh``: sign-blind, relative to |max(a, b)| (E-17)."""
     a, b = rows[i][col], rows[i + 1][col]
-    return abs(abs(a) - abs(b)) <= rho * abs(_mmax(a, b))
+    return abs(abs(a) - abs(b)) <= rho * abs(matlab_max(a, b))
 
 
 def _merge(rows: list[list[float]], index: int, lbl: float, set_label: bool, set_amp: bool,
@@ -219,9 +202,9 @@ def _merge(rows: list[list[float]], index: int, lbl: float, set_label: bool, set
         if set_label:
             own[CLS] = lbl
         own[AVG] = (own[AVG] + m[AVG]) / 2
-        own[RMS] = _mmax(own[RMS], m[RMS])
+        own[RMS] = matlab_max(own[RMS], m[RMS])
         if set_amp:
-            own[AMP] = _mmax(own[AMP], m[AMP])
+            own[AMP] = matlab_max(own[AMP], m[AMP])
         own[G2] = m[G2]
         own[T2E] = m[T2E]
         own[T2S] = m[T1S]
@@ -233,9 +216,9 @@ def _merge(rows: list[list[float]], index: int, lbl: float, set_label: bool, set
         if set_label:
             own[CLS] = lbl
         own[AVG] = (own[AVG] + m[AVG]) / 2
-        own[RMS] = _mmax(own[RMS], m[RMS])
+        own[RMS] = matlab_max(own[RMS], m[RMS])
         if set_amp:
-            own[AMP] = _mmax(own[AMP], m[AMP])
+            own[AMP] = matlab_max(own[AMP], m[AMP])
         own[G1] = m[G1]
         own[T2S] = own[T1S]
         own[T1E] = m[T2E]
@@ -250,12 +233,12 @@ def _merge(rows: list[list[float]], index: int, lbl: float, set_label: bool, set
         own[AVG] = total / (wc + 1)
         rms = run[0][RMS]
         for row in run[1:]:
-            rms = _mmax(rms, row[RMS])
+            rms = matlab_max(rms, row[RMS])
         own[RMS] = rms
         if set_amp:
             amp = run[0][AMP]
             for row in run[1:]:
-                amp = _mmax(amp, row[AMP])
+                amp = matlab_max(amp, row[AMP])
             own[AMP] = amp
         last = run[-1]
         own[T2E] = last[T2E]
@@ -314,7 +297,7 @@ def _c1_repeated_adjustments(rows, start, p: CompositionParams) -> list[list[flo
                         s_rms += row[RMS]
                     amp = run[0][AMP]
                     for row in run[1:]:
-                        amp = _mmax(amp, row[AMP])
+                        amp = matlab_max(amp, row[AMP])
                     t2e_last = rows[li][T2E]
                     first[CLS] = MC_A
                     first[AVG] = s_avg / n
@@ -354,7 +337,7 @@ def _c2_repeated_classes(rows) -> list[list[float]]:
 
 def _amplitude_gate(rows, i, p: CompositionParams) -> bool:
     """C3/C4: False when the amplitude ratio skips the row (uses lengthRatio, E-50)."""
-    a = _div(abs(rows[i + 1][AMP]), abs(rows[i][AMP]))
+    a = ieee_div(abs(rows[i + 1][AMP]), abs(rows[i][AMP]))
     if a == 0.0 or a == math.inf:
         return False
     return not (a > p.cleanup_length_ratio or a < 1.0 / p.cleanup_length_ratio)

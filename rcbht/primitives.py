@@ -28,6 +28,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from rcbht.labels import BNEG, BPOS, CONS, MNEG, MPOS, NIMP, PIMP, SNEG, SPOS
+from rcbht.matlab_floats import ieee_div
 from rcbht.profiles import AXES, GradientThresholds, PrimitiveParams, Profile
 
 STAT_COLUMNS = ("dAvg", "dMax", "dMin", "dStart", "dFinish", "dGradient", "dLabel")
@@ -623,15 +624,6 @@ def segment_raw(time_s: np.ndarray, values: np.ndarray, profile: Profile,
 # Clean-up (spec §3.5)
 
 
-def _div(a: float, b: float) -> float:
-    """IEEE division as MATLAB does it (x/0 = ±Inf, 0/0 = NaN)."""
-    if b == 0.0:
-        if a == 0.0 or math.isnan(a):
-            return math.nan
-        return math.copysign(math.inf, a) * math.copysign(1.0, b)
-    return a / b
-
-
 def _delete_empty(rows: list[list[float]]) -> list[list[float]]:
     if len(rows) <= 1:
         return rows
@@ -709,12 +701,12 @@ def merge_by_duration(merged: np.ndarray, params: PrimitiveParams) -> np.ndarray
             continue
         amp1 = abs(x[_MAX] - x[_MIN])
         amp2 = abs(nxt[_MAX] - nxt[_MIN])
-        a = _div(amp2, amp1)
+        a = ieee_div(amp2, amp1)
         if a == 0.0 or a == math.inf:
             continue
         if a > amp_hi or a < amp_lo:
             continue
-        d = _div(x[_FINISH] - x[_START], nxt[_FINISH] - nxt[_START])
+        d = ieee_div(x[_FINISH] - x[_START], nxt[_FINISH] - nxt[_START])
         if d == 0.0 or d == math.inf:
             continue
         if d > len_hi:
