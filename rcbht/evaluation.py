@@ -69,17 +69,22 @@ def _failed_state_name(text: str) -> str | None:
 
 def read_labels(paths: Iterable[str | Path]) -> dict[str, TrialLabel]:
     """trial_id -> label from manifest CSVs (columns ``trial_id``, ``label``; optional
-    ``source``, ``failed_state``)."""
+    ``source``, ``failed_state``). A sweep's ``manifest.csv`` (``outcome`` instead of
+    ``label``) is read too; its trials without an outcome (crashed) are left out."""
     out: dict[str, TrialLabel] = {}
     for path in paths:
         path = Path(path)
         try:
             with open(path, newline="") as fh:
                 reader = csv.DictReader(fh)
-                if not reader.fieldnames or not {"trial_id", "label"} <= set(reader.fieldnames):
+                fields = set(reader.fieldnames or ())
+                column = "label" if "label" in fields else "outcome"
+                if not {"trial_id", column} <= fields:
                     raise EvaluationError(f"{path}: needs columns trial_id and label")
                 for lineno, row in enumerate(reader, start=2):
-                    lab = (row["label"] or "").strip()
+                    lab = (row[column] or "").strip()
+                    if column == "outcome" and lab not in ("success", "failure"):
+                        continue  # a sweep trial that crashed has no ground truth
                     if lab not in ("success", "failure"):
                         raise EvaluationError(f"{path}:{lineno}: label must be success or "
                                               f"failure, got {lab!r}")

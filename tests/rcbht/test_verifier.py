@@ -268,6 +268,30 @@ def test_cli_train_verify_round_trip_and_bad_input(synthetic, tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "R_State.dat" in err
 
 
+@pytest.mark.parametrize("layout", ["labels", "sweep_manifest"])
+def test_cli_train_reads_the_failed_state_column(synthetic, tmp_path, capsys, layout):
+    from rcbht.cli import main
+
+    if layout == "labels":  # the shared manifests' form: label, failed_state "2 Rotation"
+        text = "trial_id,label,failed_state\n" + "".join(
+            f"{p.name},{lab},{'' if lab == 'success' else '2 Rotation'}\n"
+            for p, lab in zip(synthetic["train"], synthetic["labels"], strict=True))
+    else:  # `snapsense sweep`'s manifest: outcome, failed_state "Rotation"; a crashed row
+        text = "trial_id,status,outcome,failed_state\n" + "".join(
+            f"{p.name},ok,{lab},{'' if lab == 'success' else 'Rotation'}\n"
+            for p, lab in zip(synthetic["train"], synthetic["labels"], strict=True)
+        ) + "trial_crashed,crashed,,\n"
+    labels = tmp_path / "labels.csv"
+    labels.write_text(text)
+    out = tmp_path / "m.json"
+    assert main(["train", "--model-type", "verifier", *map(str, synthetic["train"]),
+                 "--labels", str(labels), "--out", str(out), "--verifier-model",
+                 "logistic_regression"]) == 0
+    capsys.readouterr()
+    head = json.loads(out.read_text())["failed_state_head"]
+    assert head["classes"] == ["Rotation"] and head["counts"]["Rotation"] == 4
+
+
 def test_optional_prcbht_feature_group_round_trip(synthetic, tmp_path):
     mats = synthetic["mats"]
     model = SnapVerifier(model_type="logistic_regression", inner_folds=4,
