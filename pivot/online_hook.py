@@ -26,6 +26,7 @@ from typing import TextIO
 import numpy as np
 
 from pivot.predicates import Predicate, Signals
+from pivot.sweep import write_atomic
 from rcbht.online import AUTOMATON_STATES, OnlineVerdict, OnlineVerifier, SampleError
 from rcbht.state_llbs import STATES
 
@@ -115,15 +116,7 @@ class OnlineHook:
         path = folder / VERDICT_FILE
         lines = ["# " + " ".join(VERDICT_COLUMNS) + "\n"]
         lines += ["\t".join(f"{x:g}" for x in row) + "\n" for row in self.rows]
-        fd, tmp = tempfile.mkstemp(prefix=f".{VERDICT_FILE}.", dir=folder)
-        try:
-            with os.fdopen(fd, "w", encoding="ascii") as fh:
-                fh.writelines(lines)
-            os.chmod(tmp, 0o644)  # as the other log files (mkstemp makes it private)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_atomic(path, "".join(lines).encode("ascii"))
         return path
 
 
