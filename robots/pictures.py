@@ -3,8 +3,6 @@ by PyBullet's software TinyRenderer (no display, no OpenGL)."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -12,6 +10,7 @@ import numpy as np
 import pybullet as p
 
 from robots import hiro
+from robots.urdf_xml import write_atomic
 
 VIEWS = {
     # camera target offset from the tray frame F (m), distance, yaw, pitch (deg)
@@ -36,23 +35,8 @@ def render(world, size: tuple[int, int], view: str = "side") -> np.ndarray:
     return rgba[:, :, :3].copy()
 
 
-def _atomic(path: Path, write) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def write_png(path: str | Path, image: np.ndarray) -> Path:
-    return _atomic(Path(path), lambda tmp: imageio.imwrite(tmp, image, format="png"))
+    return write_atomic(Path(path), lambda tmp: imageio.imwrite(tmp, image, format="png"))
 
 
 class Recorder:
@@ -80,4 +64,4 @@ class Recorder:
         else:
             def write(tmp):
                 imageio.mimwrite(tmp, frames, format="GIF", duration=1.0 / self.fps, loop=0)
-        return _atomic(self.path, write)
+        return write_atomic(self.path, write)
