@@ -9,6 +9,7 @@ written.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from importlib import resources
@@ -53,7 +54,11 @@ def _groups_for(dirs: list[Path]) -> list[int]:
     group_of: dict[str, int] = {}
     offset = 0
     for manifest in sorted({d.resolve().parent / "manifest.csv" for d in dirs}):
-        if manifest.is_file():
+        header: list[str] = []
+        with contextlib.suppress(OSError):
+            header = manifest.read_text().split("\n", 1)[0].split(",")
+        # a sweep's manifest (outcome, no label/alias columns) has no groups to read
+        if manifest.is_file() and "label" in header:
             rows = load_manifest(manifest, manifest.parent.name)
             for r in rows:
                 group_of[r.trial_id] = offset + r.group

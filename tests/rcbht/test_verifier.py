@@ -292,6 +292,23 @@ def test_cli_train_reads_the_failed_state_column(synthetic, tmp_path, capsys, la
     assert head["classes"] == ["Rotation"] and head["counts"]["Rotation"] == 4
 
 
+def test_cli_train_on_a_sweep_folder_reads_its_manifest(synthetic, tmp_path, capsys):
+    import shutil
+
+    from rcbht.cli import main
+
+    sweep = tmp_path / "sweep"
+    dirs = [Path(shutil.copytree(p, sweep / p.name)) for p in synthetic["train"]]
+    (sweep / "manifest.csv").write_text("trial_id,status,outcome,failed_state\n" + "".join(
+        f"{d.name},ok,{lab},{'' if lab == 'success' else 'Rotation'}\n"
+        for d, lab in zip(dirs, synthetic["labels"], strict=True)))
+    out = tmp_path / "m.json"
+    assert main(["train", "--model-type", "verifier", *map(str, dirs), "--out", str(out),
+                 "--verifier-model", "logistic_regression"]) == 0  # no --labels: the manifest
+    capsys.readouterr()
+    assert json.loads(out.read_text())["failed_state_head"]["classes"] == ["Rotation"]
+
+
 def test_optional_prcbht_feature_group_round_trip(synthetic, tmp_path):
     mats = synthetic["mats"]
     model = SnapVerifier(model_type="logistic_regression", inner_folds=4,
