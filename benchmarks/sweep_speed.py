@@ -3,7 +3,8 @@
 Prints ONE JSON line: ``trials_per_min_1``, ``trials_per_min_2``, ``scaling`` (the ratio), plus
 the trial count and wall times. Each measurement is a whole ``run_sweep`` into a fresh folder,
 worker start-up included, as a user sees it. Targets (issue 7): >= 20 trials/min with 2
-workers, scaling >= 1.8 on a 2-core machine. ``--n`` trials per measurement (default 12).
+workers, scaling >= 1.8 on a 2-core machine. ``--n`` trials per measurement (default 24: with
+fewer, the workers' start-up imports dominate the 2-worker run).
 ``load_avg_1min`` (before the run) tells whether other work shared the cores, and
 ``worker_cpu_s_per_trial`` (CPU seconds of the 1-worker run per trial) what a trial costs
 whatever the load.
@@ -42,7 +43,7 @@ def trials_per_minute(plan: SweepPlan, workers: int, root: Path) -> tuple[float,
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=12, help="trials per measurement")
+    parser.add_argument("--n", type=int, default=24, help="trials per measurement")
     args = parser.parse_args(argv)
     # small nominal-range deviations: typical trials, mostly successes
     plan = SweepPlan(n=args.n, mode="random", dx_range_m=(-0.002, 0.002),
