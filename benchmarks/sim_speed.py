@@ -36,12 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-from robots import hiro
-from robots.kinematics import HiroKinematics
-from robots.parts import CoverTrayParams
-from robots.snaps import HookProfile
-from robots.transforms import Pose
-from robots.world import SnapWorld, WorldConfig
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the work tree's packages
+
+from robots import hiro  # noqa: E402
+from robots.kinematics import HiroKinematics  # noqa: E402
+from robots.parts import CoverTrayParams  # noqa: E402
+from robots.snaps import HookProfile  # noqa: E402
+from robots.transforms import Pose  # noqa: E402
+from robots.world import SnapWorld, WorldConfig  # noqa: E402
 
 
 def joint_path(world: SnapWorld, kin: HiroKinematics, hold_s: float) -> tuple[list, int]:
