@@ -303,8 +303,9 @@ def run_trial(
     )
     model.update(q_cmd)
     start = np.concatenate([tcp.position(), rpy_from_rot(tcp.rotation())])
-    target = approach_target_fn(profile, start, deviation, world.approach_waypoints(profile))
-    insertion = insertion_target_fn(target, world.approach_waypoints(profile), deviation)
+    waypoints = world.approach_waypoints(profile)
+    target = approach_target_fn(profile, start, deviation, waypoints)
+    insertion = insertion_target_fn(target, waypoints, deviation)
     automaton: Automaton = pivot_approach(rig, profile, target, insertion)
     if guards:
         automaton.guards = [*automaton.guards, *guards]
@@ -323,7 +324,7 @@ def run_trial(
             raw = np.full(6, np.nan)
         filtered_S[:] = wrench_filter.update(raw) + noise.sample()
         finite = bool(np.all(np.isfinite(filtered_S)))
-        model.update(q_cmd)
+        # the model already stands at q_cmd: updated before the loop and after every QP step
         R_WS = model.frame_rotation(rig.sensor_frame)
         wrench_W = np.concatenate([R_WS @ filtered_S[:3], R_WS @ filtered_S[3:]])
         drop_rate, recent_peak = fall.update(float(wrench_W[2]))
