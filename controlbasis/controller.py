@@ -27,6 +27,10 @@ from controlbasis.validation import as_vector
 
 __all__ = ["State", "ControlCommand", "Controller"]
 
+# LAPACK by positional arguments (f2py parses keywords noticeably slower):
+# dposv(a, b, lower, overwrite_a, overwrite_b), dpotrs(c, b, lower, overwrite_b)
+_dposv, _dpotrs = lapack.dposv, lapack.dpotrs
+
 
 class State(StrEnum):
     """Control Basis controller state."""
@@ -104,9 +108,10 @@ class ControlCommand:
         if self._gram is not None:
             J, gram = self._gram
             if not isinstance(gram, tuple):  # first use: factorise J J^T (undamped)
-                # factorise and solve in one LAPACK call (dposv); the Gram matrix is
-                # symmetric, so its transpose is the Fortran-ordered copy LAPACK wants
-                L, y, info = lapack.dposv(gram.T, J.dot(v), lower=1)
+                # factorise and solve in one LAPACK call (dposv, lower, in place); the Gram
+                # matrix is symmetric, so its transpose is the Fortran-ordered array LAPACK
+                # wants, and nothing reads it after this (only its factor L, kept below)
+                L, y, info = _dposv(gram.T, J.dot(v), 1, 1, 1)
                 d = L.diagonal().tolist()
                 # well conditioned: Cholesky is exact to ~cond * eps; otherwise use the SVD
                 ok = info == 0 and min(d) > 1e-3 * max(d)
@@ -114,7 +119,7 @@ class ControlCommand:
                 if ok:
                     return v - y.dot(J)
             else:
-                y, _ = lapack.dpotrs(gram[0], J.dot(v), lower=1)
+                y, _ = _dpotrs(gram[0], J.dot(v), 1, 1)
                 return v - y.dot(J)
         B = self.task_basis
         return v - B.T.dot(B.dot(v)) if B.shape[0] else v
@@ -162,8 +167,6 @@ class Controller:
         tol_rate: float = 1e-6,
         name: str | None = None,
     ):
-        if mapping not in ("pinv", "transpose"):
-            raise ValueError(f"mapping: must be 'pinv' or 'transpose', got {mapping!r}")
         if not damping >= 0:
             raise ValueError(f"damping: must be >= 0, got {damping}")
         if getattr(sensor, "model", effector.model) is not effector.model:
@@ -185,6 +188,7 @@ class Controller:
         nv = self.model.nv
         all_cols = np.array_equal(effector.v_indices, np.arange(nv))
         self._columns = None if all_cols else effector.v_indices
+        self._select = self._columns is not None or self._masked  # J needs column work
         self._damping2 = self.damping**2
         self._damping_eye: dict[int, np.ndarray] = {}
         # joint-space potentials' Jacobian is the shared identity: J^T x is then x itself
@@ -195,6 +199,18 @@ class Controller:
         self._reference = None
         self._previous_value: float | None = None
         self.reference = reference
+
+    # ---------------------------------------------------------------- mapping
+    @property
+    def mapping(self) -> str:
+        """"pinv" (damped pseudo-inverse) or "transpose" (J^T)."""
+        return "transpose" if self._transpose else "pinv"
+
+    @mapping.setter
+    def mapping(self, value: str) -> None:
+        if value not in ("pinv", "transpose"):
+            raise ValueError(f"mapping: must be 'pinv' or 'transpose', got {value!r}")
+        self._transpose = value == "transpose"
 
     # ---------------------------------------------------------------- gains
     @property
@@ -209,8 +225,9 @@ class Controller:
     # ---------------------------------------------------------------- reference
     @property
     def reference(self) -> object:
-        """The reference in `reference_frame` coordinates (None: controller off, state 'X')."""
-        return self._reference
+        """The reference in `reference_frame` coordinates (None: controller off, state 'X');
+        a copy: assign to change it."""
+        return None if self._reference is None else self._reference.copy()
 
     @reference.setter
     def reference(self, value: object) -> None:
@@ -228,35 +245,53 @@ class Controller:
     def evaluate(self, dt: float = 0.005) -> ControlCommand:
         """The command at the model's current kinematics; `dt` (s) only serves d phi / dt."""
         potential = self.potential
-        if self._reference is None and potential.needs_reference:  # not self.active
+        reference = self._reference
+        if reference is None and potential.needs_reference:  # not self.active
             return self._idle(State.NO_REFERENCE)
-        measurement = potential.measure(self.sensor)
-        if not potential.is_finite(self.sensor, measurement):
+        sensor = self.sensor
+        measurement = potential.measure(sensor)
+        if not potential.is_finite(sensor, measurement):
             self._previous_value = None
             return self._idle(State.UNDEFINED)
-        if self._ref_frame_id is None:
-            reference = self._reference
-        else:
+        if self._ref_frame_id is not None:
             T_WA = self.model.data.oMf[self._ref_frame_id]
-            reference = potential.reference_in_world(self._reference, T_WA)
-        pv, J = potential.evaluate_with_jacobian(self.sensor, measurement, reference)
-        if self._columns is not None:
-            J = J[:, self._columns]
-        if self._masked:
-            J = J * self.mask
-        if not math.isfinite(pv.value):  # J is finite whenever q is (checked by the sensor)
+            reference = potential.reference_in_world(reference, T_WA)
+        pv, J = potential.evaluate_with_jacobian(sensor, measurement, reference)
+        if self._select:
+            if self._columns is not None:
+                J = J[:, self._columns]
+            if self._masked:
+                J = J * self.mask
+        value = pv.value
+        if not math.isfinite(value):  # J is finite whenever q is (checked by the sensor)
             self._previous_value = None
             return self._idle(State.UNDEFINED)
         neg_step = self._neg_gain * pv.gradient  # -gain * K e: dq = M(J) neg_step
         gram = None
-        if self.mapping == "transpose":
+        if self._transpose:
             # v.dot(J) is J^T v without the transposed view's slower BLAS path
             dq = neg_step if J is self._identity else neg_step.dot(J)
+        elif self._damping2 > 0:
+            # damped pseudo-inverse by Cholesky (see `_damped_pinv_step`), inlined: this runs
+            # for every pose controller every cycle
+            JJt = J.dot(J.T)
+            # lower, overwriting both operands (temporaries of this call)
+            _, y, info = _dposv((JJt + self._damping_eye_for(JJt.shape[0])).T, neg_step, 1, 1, 1)
+            if info == 0:
+                dq, gram = y.dot(J), (J, JJt)
+            else:
+                dq, gram = self._damped_pinv_step(J, neg_step, negated=True)
         else:
             dq, gram = self._damped_pinv_step(J, neg_step, negated=True)
         if not math.isfinite(sum(dq.tolist())):  # all_finite, inlined
             dq = np.zeros(self.effector.size)
-        state = self._state(pv.value, dt)
+        # the state (`_state`, inlined): converged by phi and its rate
+        prev, self._previous_value = self._previous_value, value
+        if prev is None or value > self.tol_value:
+            state = State.NOT_CONVERGED
+        else:
+            rate = abs(value - prev) / dt if dt > 0 else 0.0
+            state = State.CONVERGED if rate <= self.tol_rate else State.NOT_CONVERGED
         return ControlCommand(
             dq,
             state,
@@ -264,12 +299,18 @@ class Controller:
             J,
             lambda: _unit_row(dq),
             [(J, dq.copy() if J is self._identity else J.dot(dq))],
-            pv.value,
+            value,
             pv.error,
             pv.gradient,
             None,
             gram,
         )
+
+    def _damping_eye_for(self, m: int) -> np.ndarray:
+        damp = self._damping_eye.get(m)
+        if damp is None:
+            damp = self._damping_eye[m] = self._damping2 * np.eye(m)
+        return damp
 
     def _damped_pinv_step(self, J: np.ndarray, step: np.ndarray, negated: bool = False):
         """-J^T (J J^T + damping^2 I)^-1 step by Cholesky; SVD when that fails (rank loss).
@@ -278,9 +319,7 @@ class Controller:
         JJt = J.dot(J.T)
         m = JJt.shape[0]
         if self._damping2 > 0:
-            damp = self._damping_eye.get(m)
-            if damp is None:
-                damp = self._damping_eye[m] = self._damping2 * np.eye(m)
+            damp = self._damping_eye_for(m)
             # factorise and solve in one LAPACK call; symmetric, so .T is the Fortran layout
             _, y, info = lapack.dposv((JJt + damp).T, step, lower=1, overwrite_a=1)
             if info == 0:

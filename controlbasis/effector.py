@@ -51,6 +51,8 @@ class Effector:
         # contiguous joints (the usual case) are read and advanced through a slice, which
         # costs a fraction of fancy indexing on every control cycle
         self._q_slice = _as_slice(self.q_indices) if self._all_positions else None
+        # the effector is all of q, in order (a fixed arm): q itself, no slicing at all
+        self._q_full = self._additive and self._q_slice == slice(0, model.nq)
         self.size = len(names)
 
         lo = np.full(self.size, -np.inf)

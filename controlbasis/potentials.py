@@ -57,10 +57,25 @@ class Potential(ABC):
     needs_reference: bool = True
 
     def __init__(self, stiffness: ArrayLike = 1.0):
-        k = as_vector(stiffness, self.dimension, f"{type(self).__name__}.stiffness")
+        self.stiffness = stiffness
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """Diagonal of K, one entry per error row."""
+        return self._stiffness
+
+    @stiffness.setter
+    def stiffness(self, value: ArrayLike) -> None:
+        k = as_vector(value, self.dimension, f"{type(self).__name__}.stiffness")
         if np.any(~np.isfinite(k)) or np.any(k < 0):
             raise ValueError(f"{type(self).__name__}.stiffness: must be finite and >= 0")
-        self.stiffness = k
+        self._stiffness = k
+        # K = I (the usual case): the gradient is the error itself, one product fewer per cycle
+        self._unit_stiffness = bool(np.all(k == 1.0))
+
+    def _gradient(self, e: np.ndarray) -> np.ndarray:
+        """K e; e itself when K = I (error and gradient are then one array: read, never write)."""
+        return e if self._unit_stiffness else self._stiffness * e
 
     def bind(self, sensor: object, effector: Effector) -> None:
         """Check the sensor type (and learn sizes); called once by the controller."""
@@ -92,7 +107,7 @@ class Potential(ABC):
 
     def evaluate(self, measurement: object, reference: object) -> PotentialValue:
         e = self.error(measurement, reference)
-        g = self.stiffness * e
+        g = self._gradient(e)
         return PotentialValue(0.5 * float(e.dot(g)), e, g)
 
     def evaluate_with_jacobian(
@@ -165,6 +180,9 @@ class PosePotential(Potential):
     def __init__(self, stiffness: ArrayLike = 1.0):
         super().__init__(stiffness)
         self._jacobian_map = np.eye(6)  # lower-right block rewritten every evaluation
+        # the last checked reference and copies of its parts (R_ref^T, p_ref): evaluating
+        # against it then reads no SE3 attribute (each read is a copy made by Pinocchio)
+        self._checked: tuple[pin.SE3, np.ndarray, np.ndarray] | None = None
 
     def check_reference(self, reference):
         if isinstance(reference, pin.SE3):
@@ -176,16 +194,18 @@ class PosePotential(Potential):
                 raise ValueError(
                     f"reference (pose translation, m): values must be finite, got {p}"
                 )
+            self._checked = (T, R.T, p)
             return T
-        else:
-            H = np.asarray(reference, dtype=float)
-            if H.shape != (4, 4):
-                raise ValueError(f"reference (pose): expected SE3 or 4x4, got shape {H.shape}")
-            R, p = H[:3, :3].copy(), H[:3, 3].copy()
+        H = np.asarray(reference, dtype=float)
+        if H.shape != (4, 4):
+            raise ValueError(f"reference (pose): expected SE3 or 4x4, got shape {H.shape}")
+        R, p = H[:3, :3].copy(), H[:3, 3].copy()
         as_rotation(R, "reference (pose rotation)", copy=False)
         if not all_finite(p):
             raise ValueError(f"reference (pose translation, m): values must be finite, got {p}")
-        return pin.SE3(R, p)
+        T = pin.SE3(R, p)
+        self._checked = (T, R.T, p)
+        return T
 
     def reference_in_world(self, reference, T_WA):
         return reference if T_WA is None else T_WA * reference
@@ -205,12 +225,17 @@ class PosePotential(Potential):
     def evaluate_with_jacobian(self, sensor, measurement, reference):
         # ndarray.dot, not @: for these 3x3..6x7 operands matmul's dispatch costs several
         # times the arithmetic, and this runs every control cycle
+        checked = self._checked
+        if checked is not None and checked[0] is reference:  # held, so `is` cannot alias
+            R_ref_T, p_ref = checked[1], checked[2]
+        else:  # e.g. a reference converted from another frame this cycle
+            R_ref_T, p_ref = reference.rotation.T, reference.translation
         R = measurement.rotation
-        R_err = reference.rotation.T.dot(R)  # SE3.rotation returns a copy; .T is free
+        R_err = R_ref_T.dot(R)  # SE3.rotation returns a copy; .T is free
         e = np.empty(6)
-        e[:3] = measurement.translation - reference.translation
+        e[:3] = measurement.translation - p_ref
         e[3:] = pin.log3(R_err)
-        g = self.stiffness * e
+        g = e if self._unit_stiffness else self._stiffness * e
         # J = blockdiag(I, Jlog3(R_err) R^T) J_LWA: one 6x6 product, its identity block fixed
         M = self._jacobian_map
         M[3:, 3:] = pin.Jlog3(R_err).dot(R.T)
@@ -285,7 +310,13 @@ class _JointSpace(Potential):
             self._selection[np.arange(effector.size), effector.v_indices] = 1.0
 
     def measure(self, sensor: JointPositionSensor):
-        return sensor.positions()
+        # a view of the model's q (never written in place: `update` replaces it), which the
+        # errors below only read; a contiguous effector needs no gather
+        eff = self.effector
+        if eff._q_full:
+            return sensor.model.q
+        sl = eff._q_slice
+        return sensor.model.q[sl] if sl is not None else sensor.positions()
 
     def jacobian(self, sensor, measurement, reference):
         return self._selection
@@ -302,7 +333,7 @@ class PosturePotential(_JointSpace):
 
     def evaluate_with_jacobian(self, sensor, measurement, reference):
         e = measurement - reference
-        g = self.stiffness * e
+        g = e if self._unit_stiffness else self._stiffness * e
         return PotentialValue(0.5 * float(e.dot(g)), e, g), self._selection
 
 

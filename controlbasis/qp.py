@@ -148,7 +148,9 @@ class QPResolver:
         # the same limits clamped to +-_BIG: bounds built from them are what solvers accept
         self._neg_vmax_s = np.maximum(self._neg_vmax, -_BIG)
         self._vmax_s = np.minimum(effector.velocity_limit, _BIG)
-        self._limits_dt = np.vstack([self._lower_dt, self._upper_dt])
+        # constants as arrays: an array product rounds exactly as the scalar one, and costs less
+        self._inv_dt_vec = np.full(n, self._inv_dt)
+        self._dt_vec = np.full(n, self.dt)
         self._csc_flat = self._csc_rows * n + self._csc_cols  # P.take(flat) = its upper CSC data
         # the QP's P is built in place in one buffer every cycle; `_P_diag` views its diagonal
         self._P = np.zeros((n, n))
@@ -189,15 +191,19 @@ class QPResolver:
     def _bounds(self, q, neg_vmax, vmax):
         """(lo, hi, note, lo.tolist(), hi.tolist()) (the lists serve the Python-side tests)."""
         eff = self.effector
-        sl = eff._q_slice
-        pos_dt = q[sl] * self._inv_dt if sl is not None else eff.positions(q) * self._inv_dt
-        # rows (lo, hi) at once: position limits over the next step, then the speed limits
-        box = self._limits_dt - pos_dt
-        lo, hi = box[0], box[1]
+        if eff._q_full:
+            pos = q
+        else:
+            sl = eff._q_slice
+            pos = q[sl] if sl is not None else eff.positions(q)
+        pos_dt = pos * self._inv_dt_vec
+        # position limits over the next step, then the speed limits
+        lo = self._lower_dt - pos_dt
+        hi = self._upper_dt - pos_dt
         np.maximum(lo, neg_vmax, out=lo)
         np.minimum(hi, vmax, out=hi)
         note = ""
-        lo_l, hi_l = box.tolist()
+        lo_l, hi_l = lo.tolist(), hi.tolist()
         if any(map(operator.gt, lo_l, hi_l)):
             bad = lo > hi
             pos = eff.positions(q)
@@ -292,7 +298,9 @@ class QPResolver:
             elif A.shape[0]:
                 At = A.T
                 if empty:
-                    np.dot(At, A, out=P)
+                    # a C-ordered A^T: the plain product path, cheaper than the transposed
+                    # view's (same sums, same order)
+                    np.dot(At.copy(), A, out=P)
                     empty = False
                     if w != 1.0:
                         P *= w
@@ -335,12 +343,12 @@ class QPResolver:
             else:
                 model.update(H=P, f=c, bupper=hi_s, blower=lo_s)
             self._daqp_data = (P, c, hi_s, lo_s)
-            x, _, flag, _ = model.solve()
+            x, _, flag, _ = model.solve()  # x: a fresh ndarray
             if flag < 1:
                 self._daqp_model = None  # set up afresh next time
                 return None, f"daqp exit flag {flag}"
             self._daqp_model = model
-            return np.asarray(x), "solved"
+            return x, "solved"
         kwargs = {"verbose": False, "eps_abs": self.eps, "eps_rel": self.eps} if (
             self.solver == "osqp") else {}
         x = qpsolvers.solve_qp(P, c, lb=lo_s, ub=hi_s, solver=self.solver, **kwargs)
@@ -388,8 +396,10 @@ class QPResolver:
 
     def _ok(self, q, command, dq, note, solved):
         eff = self.effector
-        delta_q = dq * self.dt
-        if eff._additive:
+        delta_q = dq * self._dt_vec
+        if eff._q_full:
+            q_next = q + delta_q
+        elif eff._additive:
             q_next = eff._advance(q.copy(), delta_q)  # q: a float array (step, solve)
         else:
             q_next = eff.apply(q, dq, self.dt)
