@@ -10,7 +10,14 @@ The cycle follows the original (pivot.md §1.3): the runner executes the current
 controller, then calls :meth:`Automaton.evaluate`, which tests the guards, then the current
 state's transitions in order; the first true one fires. A transition only changes the state;
 the new controller runs on the next cycle. There is no hysteresis unless a predicate asks for
-it (:func:`pivot.predicates.held_for`).
+it (:func:`pivot.predicates.held_for`). A transition into ``Abort`` records its label as the
+abort reason, like a guard.
+
+*Attempts*: every entry into the initial state starts an attempt (a strategy that retries,
+e.g. through :func:`pivot.recovery.recover_state`, re-enters it); :attr:`Automaton.attempt_start_s`
+is the entry time of the current attempt, and the runner offers ``time in attempt`` to the
+predicates (:func:`pivot.predicates.time_in_attempt`), which equals the trial time in a run
+without retries.
 
 Example (a two-state press)::
 
@@ -62,10 +69,13 @@ class Transition:
 
 @dataclass(frozen=True)
 class Guard:
-    """A safety predicate checked in every non-terminal state; true sends to ``Abort``."""
+    """A safety predicate checked in every non-terminal state; true sends to ``target``
+    (``Abort`` by default; e.g. ``"Recover"`` for a failure a strategy can recover from; a
+    guard never fires in its own target state)."""
 
     when: Predicate
     reason: str
+    target: str = ABORT
 
 
 @dataclass
@@ -136,8 +146,10 @@ class Automaton:
                         f"state {s.name!r}: transition to unknown state {tr.target!r}; "
                         f"states are {names}"
                     )
+        self.check_guards()
         self._current: State | None = None
         self._t_entry = 0.0
+        self._t_attempt = 0.0
 
     # ---------------------------------------------------------------- queries
     @property
@@ -157,8 +169,28 @@ class Automaton:
     def state(self, name: str) -> State:
         return self._by_name[name]
 
+    def check_guards(self) -> None:
+        """Raise ``ValueError`` naming a guard whose target is not a state."""
+        for g in self.guards:
+            if g.target not in self._by_name:
+                raise ValueError(f"guard {g.reason!r}: unknown target state {g.target!r}; "
+                                 f"states are {[s.name for s in self.states]}")
+
     def time_in_state(self, t: float) -> float:
         return t - self._t_entry
+
+    @property
+    def attempt_start_s(self) -> float:
+        """Entry time (s) of the latest entry into the initial state (0 before the start)."""
+        return self._t_attempt
+
+    @property
+    def n_attempts(self) -> int:
+        """How many times the initial state was entered (1 without retries)."""
+        return sum(e.name == self.initial for e in self.history)
+
+    def time_in_attempt(self, t: float) -> float:
+        return t - self._t_attempt
 
     def start_times(self, logged_only: bool = True) -> list[tuple[str, float]]:
         """(state name, start time) of every visit, optionally only the logged states."""
@@ -187,11 +219,16 @@ class Automaton:
         if cur.terminal:
             return None
         for g in self.guards:
-            if g.when(signals):
-                return self.abort(signals, g.reason)
+            if g.target != cur.name and g.when(signals):
+                if g.target == ABORT:
+                    return self.abort(signals, g.reason)
+                return self._switch(self._by_name[g.target], signals, g.reason)
         for tr in cur.transitions:
             if tr.when(signals):
-                return self._switch(self._by_name[tr.target], signals, tr.label or tr.describe())
+                reason = tr.label or tr.describe()
+                if tr.target == ABORT:
+                    return self.abort(signals, reason)
+                return self._switch(self._by_name[tr.target], signals, reason)
         return None
 
     def abort(self, signals: Signals, reason: str) -> StateEntry:
@@ -211,6 +248,8 @@ class Automaton:
     def _enter(self, state: State, signals: Signals, reason: str) -> StateEntry:
         self._current = state
         self._t_entry = signals.t
+        if state.name == self.initial:
+            self._t_attempt = signals.t
         for tr in state.transitions:
             tr.when.reset()
         entry = StateEntry(state.name, signals.t, reason)
@@ -221,4 +260,4 @@ class Automaton:
             enter(signals.t)  # templates that need the entry time or pose
         for act in state.on_entry:
             act(ctx)
-        return entry
+        return self.history[-1]  # an entry action may have switched on (e.g. to Abort)

@@ -52,6 +52,39 @@ def _seed(text: str) -> int:
     return v
 
 
+def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
+    """--recover and its options (run and sweep)."""
+    parser.add_argument("--recover", action="store_true",
+                        help="in-loop recovery: on a sensed failure enter the Recover state "
+                        "(back off, diagnose the wrench log, correct the approach target, "
+                        "retry from Approach) in the same run; trial.json records every "
+                        "attempt (pivot.recovery)")
+    parser.add_argument("--max-retries", type=int, default=2, metavar="N",
+                        help="with --recover: at most N retries (default 2)")
+    parser.add_argument("--diagnoser", type=Path, metavar="M",
+                        help="with --recover: diagnoser JSON (default: the bundled one)")
+    parser.add_argument("--min-confidence", type=_finite("--min-confidence"), default=0.5,
+                        metavar="C", help="with --recover: abort (no retry) below this "
+                        "diagnosis confidence (default 0.5)")
+    parser.add_argument("--recover-verifier", type=Path, metavar="M",
+                        help="with --recover: a SnapVerifier or pRCBHT JSON that judges each "
+                        "attempt at the end of Mating; a failure verdict (P(success) < 0.05) "
+                        "enters Recover (default: none, only the automaton's timeouts)")
+
+
+def recovery_from_args(args: argparse.Namespace, prog: str):
+    """(InLoopRecovery or None, error line or None) from the --recover options."""
+    if not getattr(args, "recover", False):
+        return None, None
+    from pivot.recovery import build_recovery
+
+    try:
+        return build_recovery(args.max_retries, args.diagnoser, args.min_confidence,
+                              args.recover_verifier), None
+    except (ValueError, FileNotFoundError) as exc:
+        return None, f"{prog}: error: {exc}"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="snapsense", description="Sensed snap assembly on a simulated HIRO.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -73,16 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--online", action="store_true",
                      help="run the online pRCBHT verifier in the loop: print its verdict when "
                           "it changes, write R_Verdict.dat (one line per control period)")
-    run.add_argument("--recover", action="store_true",
-                     help="diagnose a failed attempt and retry it with a corrected approach "
-                     "target (pivot.recovery; writes DIR/attempt_<k>/ and DIR/recovery.json)")
-    run.add_argument("--max-retries", type=int, default=2, metavar="N",
-                     help="with --recover: at most N retries (default 2)")
-    run.add_argument("--diagnoser", type=Path, metavar="M",
-                     help="with --recover: diagnoser JSON (default: the bundled one)")
+    add_recover_arguments(run)
     run.add_argument("--online-abort", choices=("Rotation", "Snap", "Mating", "any"),
                      metavar="STATE", help="with --online: abort the trial as soon as the "
-                     "verifier says STATE (Rotation, Snap, Mating or any) failed")
+                     "verifier says STATE (Rotation, Snap, Mating or any) failed (with "
+                     "--recover: enter Recover instead)")
     try:
         from pivot.sweep import add_sweep_arguments
 
@@ -158,6 +186,19 @@ def format_summary(summary: dict, verifier: dict | None) -> str:
             tail = f", failed in {fs}" if fs else ""
             agree = "  [agrees]" if v == summary["outcome"] else "  [disagrees]"
             lines.append(f"verifier (pRCBHT): {str(v).upper()}{tail}{agree}")
+    rec = summary.get("recovery")
+    if rec is not None:
+        for a in rec["attempts"]:
+            c = a["correction"]
+            lines.append(
+                f"attempt {a['attempt']} at {a['t_start_s']:.3f} s: correction "
+                f"dx={c['dx_m'] * 1000:+.2f} mm dy={c['dy_m'] * 1000:+.2f} mm "
+                f"dyaw={c['dyaw_rad']:+.3f} rad; "
+                + (f"failure sensed at {a['t_failure_s']:.3f} s ({a['failure_sensed']}), "
+                   f"{a['decision']}: {a['reason']}" if a["failure_sensed"] else
+                   "no failure sensed"))
+        lines.append(f"recovery: {rec['n_attempts']} attempt(s), {rec['n_retries']} "
+                     f"retries; R_State.dat = the last attempt's states")
     online = summary.get("online")
     if online is not None:
         if "error" in online:
@@ -212,10 +253,10 @@ def run_command(args: argparse.Namespace) -> int:
         profile=args.profile, plot=True, gui=args.gui,
         gif_path=(out / "run.gif") if args.video else None,
     )
-    if args.recover:
-        from pivot.recovery import recover_command
-
-        return recover_command(args, config)
+    recovery, problem = recovery_from_args(args, "snapsense run")
+    if problem:
+        print(problem, file=sys.stderr)
+        return EXIT_USAGE
     hook, guards = None, []
     if args.online or args.online_abort:
         from pivot.automaton import Guard
@@ -225,8 +266,10 @@ def run_command(args: argparse.Namespace) -> int:
         if args.online_abort:
             state = None if args.online_abort == "any" else args.online_abort
             guards.append(Guard(VerifierSaysFailed(hook, state),
-                                f"online verifier: {args.online_abort} failed"))
-    result = run_trial(config, observers=[hook] if hook else (), guards=guards)
+                                f"online verifier: {args.online_abort} failed",
+                                target="Recover" if recovery is not None else "Abort"))
+    result = run_trial(config, observers=[hook] if hook else (), guards=guards,
+                       recovery=recovery)
     summary = result.summary()
     if hook is not None:
         summary["online"] = _online_summary(hook, result)

@@ -19,6 +19,15 @@ Timeouts (a flag in the original, pivot.md §1.5, §10.12) end a trial that cann
 Approach without contact, Rotation without pivoting, Snap without a snap event go to ``End``;
 the ground truth then says failure. Guards send any state to ``Abort`` (hold position): a
 non-finite wrench, or a force above the profile's limit (60 N by default).
+
+With a ``recovery`` (:class:`pivot.recovery.InLoopRecovery`, ``snapsense run --recover``) the
+automaton declares a ``Recover`` state (not logged in ``R_State.dat``): the timeouts above go
+to ``Recover`` instead of ``End`` (and, when the recovery has a verifier, a failure verdict at
+the end of Mating). ``Recover`` backs off along the approach axis, diagnoses the attempt's
+wrench log and either re-enters Approach with a corrected target (at most N times) or aborts
+with the reason. The guards stay active in every state, ``Recover`` included. Approach's time
+gates read the time since the current attempt started (:func:`time_in_attempt`), equal to the
+trial time without retries.
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ from pivot.predicates import (
     force_norm,
     held_for,
     joint,
-    time,
+    time_in_attempt,
     time_in_state,
     value,
     wrench,
@@ -50,6 +59,18 @@ from pivot.templates import (
 
 PIVOT_STATES = ("Approach", "Rotation", "Snap", "Mating")
 END = "End"
+RECOVER = "Recover"
+
+
+def retreat_direction_W(profile: PivotProfile) -> np.ndarray:
+    """Unit vector (W) back along the approach axis: from the last waypoint toward the one
+    before it (straight up with a single waypoint)."""
+    wps = np.asarray(profile.waypoints, float)
+    if len(wps) < 2:
+        return np.array([0.0, 0.0, 1.0])
+    d = wps[-2, 1:4] - wps[-1, 1:4]
+    n = float(np.linalg.norm(d))
+    return d / n if n > 0 else np.array([0.0, 0.0, 1.0])
 
 
 def finite_wrench() -> Predicate:
@@ -62,22 +83,26 @@ def pivot_approach(
     profile: PivotProfile,
     approach_target: TargetFn,
     insertion_target: TargetFn | None = None,
+    recovery=None,
 ) -> Automaton:
     """The Pivot Approach automaton for ``rig`` with the numbers of ``profile``.
 
     ``approach_target(t)`` gives the Approach TCP target (position m, rotation) in W, with
-    any deviation already applied (see :mod:`pivot.trial`).
+    any deviation already applied (see :mod:`pivot.trial`). ``recovery``: an
+    :class:`pivot.recovery.InLoopRecovery` to declare the ``Recover`` state (module docstring).
     """
     p = profile
     t_gate = p.approach_time_gate_fraction * p.t_last_waypoint_s
+    failed = END if recovery is None else RECOVER
 
-    to_rotation = (time() > t_gate) & (wrench("Fx", "S") > p.approach_fx_threshold_N)
+    to_rotation = (time_in_attempt() > t_gate) & (wrench("Fx", "S") > p.approach_fx_threshold_N)
     approach_tr = [Transition(to_rotation, "Rotation", "contact: Fx_S above threshold")]
     if p.approach_timeout_s is not None:
-        approach_tr.append(Transition(time() > p.approach_timeout_s, END, "approach timeout"))
+        approach_tr.append(Transition(time_in_attempt() > p.approach_timeout_s, failed,
+                                      "approach timeout"))
 
     if p.rotation_q4_threshold_rad is not None:  # code-2016: joint-angle form
-        to_snap: Predicate = (time() > p.rotation_time_gate_s) & (
+        to_snap: Predicate = (time_in_attempt() > p.rotation_time_gate_s) & (
             joint(4, "q4") < p.rotation_q4_threshold_rad
         )
     else:
@@ -86,7 +111,7 @@ def pivot_approach(
         )
     rotation_tr = [
         Transition(to_snap, "Snap", "pivoted: near-side hooks loaded"),
-        Transition(time_in_state() > p.rotation_timeout_s, END, "rotation timeout"),
+        Transition(time_in_state() > p.rotation_timeout_s, failed, "rotation timeout"),
     ]
 
     snap_event: Predicate = (value("force_drop_rate_N_per_s") > p.snap_drop_rate_N_per_s) & (
@@ -96,7 +121,7 @@ def pivot_approach(
         Transition(snap_event, "Mating", "snap event"),
         # code-2016: Insertion -> SubInsertion once the part is flat (not logged)
         Transition(value("pitch_W") < p.snap_flat_pitch_rad, "SubInsertion", "part flat"),
-        Transition(time_in_state() > p.snap_timeout_s, END, "snap timeout"),
+        Transition(time_in_state() > p.snap_timeout_s, failed, "snap timeout"),
     ]
     seated = held_for(
         wrench("Fz", "W") > p.seated_force_fraction * p.subinsertion.f_ref_S_N[0],
@@ -105,10 +130,13 @@ def pivot_approach(
     subinsertion_tr = [
         Transition(snap_event, "Mating", "snap event"),
         Transition(seated, "Mating", "seated: the push holds its force"),
-        Transition(time_in_state() > p.snap_timeout_s, END, "snap timeout"),
+        Transition(time_in_state() > p.snap_timeout_s, failed, "snap timeout"),
     ]
 
     mating_tr = [Transition(time_in_state() >= p.mating_settle_s, END, "settled")]
+    if recovery is not None and recovery.verifier is not None:
+        mating_tr.insert(0, Transition(recovery.failure_at_mating_end(p.mating_settle_s), RECOVER,
+                                       "verifier: failure at the end of Mating"))
 
     base_target = insertion_target or approach_target
 
@@ -145,13 +173,18 @@ def pivot_approach(
     else:
         sub_template = ForceMomentTemplate(rig, p.subinsertion)
     states = [
-        State("Approach", TrackingTemplate(rig, approach_target), approach_tr),
+        State("Approach", TrackingTemplate(rig, approach_target), approach_tr,
+              on_entry=() if recovery is None else (recovery.begin_attempt,)),
         State("Rotation", ForceMomentTemplate(rig, p.rotation), rotation_tr),
         State("Snap", snap_template, snap_tr),
         State("SubInsertion", sub_template, subinsertion_tr, logged=False),
         State("Mating", HoldTemplate(rig), mating_tr),
         State(END, HoldTemplate(rig), logged=False, terminal=True),
     ]
+    if recovery is not None:
+        from pivot.recovery import recover_state
+
+        states.append(recover_state(rig, recovery, retreat_direction_W(p), retry_state="Approach"))
     guards = [
         Guard(~finite_wrench(), "non-finite wrench sensor value"),
         Guard(force_norm("S") > p.wrench_limit_N, f"wrench above the {p.wrench_limit_N:g} N limit"),

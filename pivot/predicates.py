@@ -250,6 +250,12 @@ def time() -> SignalRef:
     return SignalRef("t", lambda s: s.t, "s")
 
 
+def time_in_attempt() -> SignalRef:
+    """Time since the current attempt started (the latest entry into the automaton's initial
+    state; signal ``t_attempt_s``), s; the trial time when the signals do not carry it."""
+    return SignalRef("t_attempt", lambda s: s.values.get("t_attempt_s", s.t), "s")
+
+
 def time_in_state() -> SignalRef:
     """Time since the current state was entered, s (use for timeouts and settle times)."""
     return SignalRef("t_state", lambda s: s.t_state, "s")

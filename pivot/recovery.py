@@ -1,228 +1,394 @@
-"""Diagnose-and-retry around the Pivot Approach (issue 11): ``run_with_recovery``.
+"""Diagnose-and-retry inside the automaton (issue 11): the declared ``Recover`` state.
 
-A supervisor over :func:`pivot.trial.run_trial`, not a state inside the automaton: each
-*attempt* is one complete Pivot Approach trial. After an attempt it decides, from sensing only
-(never from the simulator's ground truth):
+:class:`InLoopRecovery` is the strategy option behind ``snapsense run --recover``; the
+automaton declares its state with :func:`recover_state` (``pivot.pivot_approach`` does it when
+given a recovery; another strategy adds it to its own state list the same way). In ONE
+continuous simulated run (no world reset):
 
-1. **failed?** — the attempt ended other than ``settled`` (an Abort, a state timeout), or the
-   bundled pRCBHT verdict on its log says failure. A failure neither sees (e.g. a y offset that
-   settles in Mating with hooks unengaged) is not retried: the supervisor cannot know it;
-2. **why?** — :class:`rcbht.diagnosis.DeviationDiagnoser` on the attempt's wrench log gives the
-   deviation's type, sign and magnitude with a confidence (type probability × sign
-   probability);
-3. **retry or abort** — retry only if the confidence reaches ``min_confidence``, the attempt
-   did not end on the wrench limit of the Abort rule (no second push against a jam), and fewer
-   than ``max_retries`` retries were made; otherwise stop, with the reason.
+1. **failure sensed** — a transition or guard of the strategy goes to ``Recover``: in the Pivot
+   Approach the Approach / Rotation / Snap timeouts (the strategy cannot progress), optionally
+   the online verifier saying a state failed (``--online-abort STATE`` with ``--recover``, a
+   :class:`~pivot.automaton.Guard` whose target is ``Recover``), optionally a failure verdict
+   of a verifier at the end of Mating (``verifier=``). Never the simulator's ground truth.
+   A guard to ``Abort`` (non-finite wrench, the wrench limit) is never recovered from.
+2. **diagnose** (on entering ``Recover``) — :class:`rcbht.diagnosis.DeviationDiagnoser` on the
+   in-memory wrench log of the failed attempt (times relative to the attempt's start, values
+   rounded as ``R_Torques.dat`` prints them, the attempt's state times), giving the
+   deviation's type, sign and magnitude with a confidence (type probability x sign
+   probability). A confidence below ``min_confidence`` aborts at once with the reason (no
+   blind retry); so does a failure after ``max_retries`` retries.
+3. **back off** — :class:`pivot.templates.RetreatTemplate`: the TCP moves back along the
+   approach axis (``backoff_m`` over ``backoff_s``) under the pose controller, attitude held,
+   every guard of the automaton (the wrench limit of the Abort rule among them) active.
+4. **retry** — ``Recover -> Approach``: the Approach re-plans from the backed-off pose, its
+   waypoint schedule shifted to the re-entry time, the target corrected by minus the
+   accumulated estimate (:meth:`pivot.trial.ApproachTargets.retarget`).
 
-A retry *backs off* to the start posture and re-runs the Approach with its target corrected by
-the diagnosed deviation (the correction accumulates over retries and is clipped to the
-deviation limits). In simulation the back-off is modelled as a reset of the world to the start
-posture (the part back in the gripper) — the authors' generator also returned by replaying the
-approach waypoints in reverse (``pivot.md`` §7); its time is counted as the failed attempt's
-Approach duration plus 1 s of wait.
-
-Logs: ``OUT/attempt_<k>/`` is attempt k's ordinary trial folder (``R_State.dat``,
-``R_Torques.dat``, ``trial.json``, ...), so each attempt stays readable by the authors' tools
-on its own; a retry does **not** appear inside any ``R_State.dat``. ``OUT/recovery.json`` lists
-the attempts with their correction, outcome, end reason, peak |F|, diagnosis and the decision
-with its time (s from the start of the first attempt, back-offs included).
+Logs: the one trial folder holds the whole run (``R_Torques.dat`` and the other per-cycle files
+cover every attempt and back-off, time from 0). ``R_State.dat`` lists the start times of
+Approach, Rotation, Snap, Mating of the **last attempt only** (on the run's clock), so the
+authors' tools read it as one trial whose states are the final attempt's, and a verdict of the
+folder judges the final attempt; earlier samples lie before its first line. ``trial.json``
+``recovery`` holds every attempt (start, correction, state times, how its failure was sensed
+and when, the diagnosis, the decision and its time, diagnosis wall ms, peak |F| of the attempt
+and of its back-off) and ``automaton_history`` the full state sequence.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 import time as _time
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pivot.automaton import ABORT, State, StateContext, Transition
 from pivot.deviations import Deviation
-from pivot.trial import TrialConfig, TrialResult, run_trial
+from pivot.predicates import Predicate, Signals
+from pivot.templates import RetreatTemplate, Rig
 
-BACKOFF_WAIT_S = 1.0
+RECOVER = "Recover"
+PIVOT_LOGGED = ("Approach", "Rotation", "Snap", "Mating")
 
 
 @dataclass(frozen=True)
 class RecoveryPolicy:
-    """When to retry: at most ``max_retries`` retries; a diagnosis below ``min_confidence``
-    aborts instead of a blind retry; ``retry_after_force_abort`` False: an attempt that hit
-    the wrench limit is not retried."""
+    """When and how to retry.
+
+    ``max_retries``: at most this many retries (attempts = retries + 1). ``min_confidence``: a
+    diagnosis below it aborts instead of a blind retry. ``backoff_m`` / ``backoff_s``: the
+    back-off distance (m) along the approach axis and its duration (s).
+    ``max_failure_p_success``: with a Mating-end verifier, recover only when its P(success) is
+    below this (and below the verifier's own threshold).
+    """
 
     max_retries: int = 2
     min_confidence: float = 0.5
-    retry_after_force_abort: bool = False
+    backoff_m: float = 0.02
+    backoff_s: float = 1.0
+    max_failure_p_success: float = 0.05
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_retries, int) or self.max_retries < 0:
             raise ValueError(f"max_retries: must be an integer >= 0, got {self.max_retries!r}")
         if not 0.0 <= self.min_confidence <= 1.0:
             raise ValueError(f"min_confidence: must be within [0, 1], got {self.min_confidence}")
+        if not (0.0 <= self.backoff_m <= 0.1 and self.backoff_s > 0):
+            raise ValueError(f"backoff_m: must be within [0, 0.1] m and backoff_s > 0, got "
+                             f"{self.backoff_m}, {self.backoff_s}")
+        if not 0.0 <= self.max_failure_p_success <= 1.0:
+            raise ValueError("max_failure_p_success: must be within [0, 1], got "
+                             f"{self.max_failure_p_success}")
+
+    def to_json(self) -> dict:
+        return {"max_retries": self.max_retries, "min_confidence": self.min_confidence,
+                "backoff_m": self.backoff_m, "backoff_s": self.backoff_s,
+                "max_failure_p_success": self.max_failure_p_success}
 
 
 @dataclass
-class Attempt:
-    """One attempt: the correction added to the approach target (dx m, dy m, dyaw rad), its
-    result, the diagnosis of its log (if made), the decision taken after it and when."""
+class AttemptRecord:
+    """One attempt of the run (times in s on the run's clock)."""
 
     index: int
+    t_start_s: float
+    log_start: int
     correction: tuple[float, float, float]
-    result: TrialResult
-    verifier_failed: bool
+    state_times: list[tuple[str, float]] = field(default_factory=list)
+    failure: str | None = None
+    t_failure_s: float | None = None
+    recover_log_start: int | None = None
     diagnosis: dict | None = None
-    decision: str = ""
+    diagnose_ms: float | None = None
+    verdict: dict | None = None
+    decision: str = "none"
     reason: str = ""
-    decision_time_s: float = 0.0
-    diagnose_s: float = 0.0
-
-    def to_json(self) -> dict:
-        r = self.result
-        peak = r.peak_forces()
-        return {"attempt": self.index,
-                "correction": {"dx_m": self.correction[0], "dy_m": self.correction[1],
-                               "dyaw_rad": self.correction[2]},
-                "folder": str(r.folder) if r.folder else None, "outcome": r.outcome,
-                "end_reason": r.end_reason, "abort_reason": r.abort_reason,
-                "failed_state": r.failed_state, "duration_s": r.duration_s,
-                "peak_force_N": float(math.sqrt(peak["Fx"] ** 2 + peak["Fy"] ** 2
-                                                + peak["Fz"] ** 2)),
-                "wrench_limit_N": r.profile.wrench_limit_N,
-                "verifier_failed": self.verifier_failed, "diagnosis": self.diagnosis,
-                "decision": self.decision, "reason": self.reason,
-                "decision_time_s": self.decision_time_s, "diagnose_s": self.diagnose_s}
+    decision_time_s: float | None = None
 
 
-@dataclass
-class RecoveryResult:
-    """All attempts; ``outcome`` is the last attempt's ground truth (for evaluation only)."""
+def attempt_trial(log: Any, start: int, t0_s: float, state_times: list[tuple[str, float]],
+                  last_sample: tuple[float, np.ndarray] | None = None, name: str = "attempt"):
+    """The :class:`rcbht.trial.Trial` of one attempt from the in-memory log: rows ``start`` on
+    (plus ``last_sample`` (t s, wrench_W), the cycle not logged yet), time from the attempt's
+    start ``t0_s``, values rounded as ``R_Torques.dat`` prints them (world frame W)."""
+    from rcbht.trial import Trial
 
-    attempts: list[Attempt] = field(default_factory=list)
-    stop_reason: str = ""
-    total_time_s: float = 0.0
-
-    @property
-    def outcome(self) -> str:
-        return self.attempts[-1].result.outcome
-
-    @property
-    def n_attempts(self) -> int:
-        return len(self.attempts)
-
-    @property
-    def extra_time_s(self) -> float:
-        """Time spent beyond the first attempt (back-offs and retries), s."""
-        return self.total_time_s - self.attempts[0].result.duration_s
-
-    def to_json(self) -> dict:
-        return {"format": "snapsense-recovery/1", "outcome": self.outcome,
-                "n_attempts": self.n_attempts, "stop_reason": self.stop_reason,
-                "total_time_s": self.total_time_s, "extra_time_s": self.extra_time_s,
-                "attempts": [a.to_json() for a in self.attempts],
-                "r_state_note": "each attempt is its own trial folder attempt_<k>/ with its "
-                "own R_State.dat (times from that attempt's start); retries never appear "
-                "inside an R_State.dat"}
+    ts = list(log.time_s[start:])
+    ws = list(log.wrench_W[start:])
+    if last_sample is not None:
+        ts.append(float(last_sample[0]))
+        ws.append(np.asarray(last_sample[1], float))
+    t = np.array([float(f"{round(x - t0_s, 9):g}") for x in ts])
+    w = np.array([[float(f"{v:g}") for v in row] for row in ws]).reshape(-1, 6)
+    states = tuple(float(f"{round(t1 - t0_s, 9):g}") for _, t1 in state_times)
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.005
+    return Trial(name=name, path=Path(name), time_s=t, wrench=w, state_times_s=states,
+                 period_s=period, arm="R")
 
 
-def _failed_by_sensing(result: TrialResult, prcbht: Any) -> bool:
-    if result.end_reason != "settled" or result.abort_reason:
-        return True
-    if prcbht is None or result.folder is None:
-        return False
-    return prcbht.predict(result.folder)["verdict"] != "success"
+def verdict_of(model: Any, trial: Any) -> dict:
+    """{"verdict", "p_success"} of a fitted :class:`rcbht.verifier.SnapVerifier` (calibrated
+    P(success), its threshold) or :class:`rcbht.prcbht.PRCBHT` (verdict only) on ``trial``."""
+    if hasattr(model, "threshold_"):
+        p = float(model.predict_proba([trial])[0, 1])
+        return {"verdict": "success" if p >= model.threshold_ else "failure", "p_success": p,
+                "threshold": float(model.threshold_)}
+    out = model.predict(trial)
+    return {"verdict": out["verdict"], "p_success": None}
 
 
-def _clip(dev: tuple[float, float, float]) -> tuple[float, float, float]:
-    return (float(np.clip(dev[0], -0.1, 0.1)), float(np.clip(dev[1], -0.1, 0.1)),
-            float(np.clip(dev[2], -math.pi / 2, math.pi / 2)))
+class InLoopRecovery:
+    """The ``Recover`` state's logic (module docstring). ``diagnoser``: a fitted
+    :class:`rcbht.diagnosis.DeviationDiagnoser`; ``prcbht``: the pRCBHT whose beliefs the
+    diagnoser reads (default: the bundled one, when the diagnoser uses beliefs);
+    ``verifier``: optional SnapVerifier / PRCBHT judging each attempt at the end of Mating.
 
-
-def run_with_recovery(config: TrialConfig, diagnoser: Any, policy: RecoveryPolicy | None = None,
-                      prcbht: Any | None = None) -> RecoveryResult:
-    """Run ``config`` with diagnose-and-retry (see the module docstring).
-
-    ``config.dx/dy/dyaw`` is the world's (unknown to the supervisor) deviation; every attempt
-    runs it plus the accumulated correction. ``config.out_dir`` (if set) becomes the folder of
-    attempt folders plus ``recovery.json``. ``diagnoser`` is a fitted
-    :class:`rcbht.diagnosis.DeviationDiagnoser`; ``prcbht`` the verifier (default: bundled).
+    One object serves one run (:func:`pivot.trial.run_trial` binds it to the run's log and
+    targets); build a new one per trial.
     """
-    from rcbht.diagnosis import prepare_input
 
-    policy = policy or RecoveryPolicy()
-    if prcbht is None:
-        from rcbht.prcbht import load_bundled
+    def __init__(self, diagnoser: Any, policy: RecoveryPolicy | None = None,
+                 prcbht: Any | None = None, verifier: Any | None = None,
+                 clock: Callable[[], float] = _time.perf_counter):
+        self.diagnoser = diagnoser
+        self.policy = policy or RecoveryPolicy()
+        if prcbht is None and getattr(diagnoser, "use_beliefs", False):
+            from rcbht.prcbht import load_bundled
 
-        prcbht = load_bundled()
-    root = Path(config.out_dir) if config.out_dir is not None else None
-    if root is not None and root.exists():
-        raise FileExistsError(f"{root}: exists already")
-    # Attempts go to a temporary folder beside OUT, renamed to OUT at the end.
-    if root is not None:
-        root.parent.mkdir(parents=True, exist_ok=True)
-    base_work = Path(tempfile.mkdtemp(prefix=".snapsense-recovery-",
-                                      dir=root.parent if root is not None else None))
-    out = RecoveryResult()
-    correction = (0.0, 0.0, 0.0)
-    clock = 0.0
-    for k in range(policy.max_retries + 1):
-        applied = _clip((config.dx + correction[0], config.dy + correction[1],
-                         config.dyaw + correction[2]))
-        Deviation(*applied)  # validates
-        cfg = replace(config, out_dir=base_work / f"attempt_{k}", dx=applied[0],
-                      dy=applied[1], dyaw=applied[2])
-        result = run_trial(cfg)
-        clock += result.duration_s
-        failed = _failed_by_sensing(result, prcbht)
-        att = Attempt(k, correction, result, failed)
-        out.attempts.append(att)
-        if not failed:
-            att.decision, att.reason = "stop", "no failure sensed (settled, pRCBHT success)"
-        elif result.abort_reason and "wrench" in result.abort_reason \
-                and not policy.retry_after_force_abort and k > 0:
-            att.decision, att.reason = "abort", f"retry hit the force limit: {result.abort_reason}"
-        elif k == policy.max_retries:
-            att.decision, att.reason = "abort", f"{policy.max_retries} retries used"
-        else:
-            t0 = _time.perf_counter()
-            diag = diagnoser.diagnose(prepare_input(result.folder, prcbht if
-                                                    diagnoser.use_beliefs else None))
-            att.diagnose_s = _time.perf_counter() - t0
-            att.diagnosis = diag.to_json()
-            if diag.confidence < policy.min_confidence:
-                att.decision = "abort"
-                att.reason = (f"low-confidence diagnosis ({diag.type} {diag.sign:+d}, "
-                              f"confidence {diag.confidence:.2f} < {policy.min_confidence})")
-            else:
-                est = diag.deviation
-                correction = (correction[0] - est[0], correction[1] - est[1],
-                              correction[2] - est[2])
-                att.decision = "retry"
-                att.reason = (f"diagnosed {diag.type} {diag.sign:+d} {diag.magnitude:.4g} "
-                              f"{diag.unit} (confidence {diag.confidence:.2f})")
-        att.decision_time_s = clock
-        out.stop_reason = att.reason
-        if att.decision != "retry":
-            break
-        approach_end = next((t for n, t in result.state_times if n == "Rotation"),
-                            result.duration_s)
-        clock += approach_end + BACKOFF_WAIT_S
-    out.total_time_s = clock
-    if root is not None:
-        (base_work / "recovery.json").write_text(json.dumps(out.to_json(), indent=1) + "\n")
-        os.replace(base_work, root)
-        for a in out.attempts:
-            a.result.folder = root / f"attempt_{a.index}"
-        (root / "recovery.json").write_text(json.dumps(out.to_json(), indent=1) + "\n")
-    else:
-        import shutil
+            prcbht = load_bundled()
+        self.prcbht = prcbht
+        self.verifier = verifier
+        self.clock = clock
+        self.attempts: list[AttemptRecord] = []
+        self.estimate = Deviation()
+        self.stop_reason = ""
+        self._log: Any = None
+        self._targets: Any = None
+        self._tcp: Any = None
 
-        shutil.rmtree(base_work, ignore_errors=True)
+    # -- wiring ----------------------------------------------------------------------------
+    def bind(self, log: Any, targets: Any, tcp: Any) -> None:
+        """Called by the runner: the run's :class:`pivot.logs.TrialLog`, its
+        :class:`pivot.trial.ApproachTargets` and the TCP frame sensor."""
+        if self._log is not None:
+            raise RuntimeError("InLoopRecovery: one object per run (build a new one)")
+        self._log, self._targets, self._tcp = log, targets, tcp
+
+    def max_cycles(self, profile: Any) -> int:
+        """Control cycles of the whole run: the profile's maximum time per attempt plus a
+        back-off per retry."""
+        n = self.policy.max_retries
+        total = profile.max_time_s * (n + 1) + n * self.policy.backoff_s
+        return int(round(total / profile.control_period_s))
+
+    @property
+    def current(self) -> AttemptRecord:
+        return self.attempts[-1]
+
+    # -- automaton actions -----------------------------------------------------------------
+    def begin_attempt(self, ctx: StateContext) -> None:
+        """The initial state's entry action: record the attempt; a retry re-plans the
+        Approach from the TCP pose now with the accumulated correction."""
+        t = ctx.signals.t
+        k = len(self.attempts)
+        if k > 0:
+            from pivot.waypoints import rpy_from_rot
+
+            start = np.concatenate([self._tcp.position(), rpy_from_rot(self._tcp.rotation())])
+            self._targets.retarget(t, start, self.estimate)
+        e = self.estimate
+        self.attempts.append(AttemptRecord(k, t, len(self._log.time_s),
+                                           (0.0 - e.dx_m, 0.0 - e.dy_m, 0.0 - e.dyaw_rad)))
+
+    def _attempt_states(self, ctx: StateContext) -> list[tuple[str, float]]:
+        att = self.current
+        hist = ctx.automaton.history
+        first = max(i for i, e in enumerate(hist) if e.name == ctx.automaton.initial)
+        return [(e.name, e.t_start) for e in hist[first:] if e.name in PIVOT_LOGGED
+                and e.t_start >= att.t_start_s]
+
+    def _trial(self, ctx: StateContext):
+        att = self.current
+        return attempt_trial(self._log, att.log_start, att.t_start_s, self._attempt_states(ctx),
+                             (ctx.signals.t, ctx.signals.wrench_W), name=f"attempt_{att.index}")
+
+    def on_recover(self, ctx: StateContext) -> None:
+        """``Recover``'s entry action: diagnose the failed attempt and decide."""
+        att = self.current
+        t = ctx.signals.t
+        att.failure = ctx.automaton.history[-1].reason
+        att.t_failure_s = t
+        att.state_times = self._attempt_states(ctx)
+        att.recover_log_start = len(self._log.time_s)
+        att.decision_time_s = t
+        if att.index >= self.policy.max_retries:
+            self._abort(ctx, f"recovery: {self.policy.max_retries} retries used, still failing "
+                        f"({att.failure})")
+            return
+        t0 = self.clock()
+        diag = self._diagnose(self._trial(ctx))
+        att.diagnose_ms = 1000.0 * (self.clock() - t0)
+        att.diagnosis = diag.to_json()
+        if diag.confidence < self.policy.min_confidence:
+            self._abort(ctx, f"recovery: low-confidence diagnosis ({diag.type} {diag.sign:+d}, "
+                        f"confidence {diag.confidence:.2f} < {self.policy.min_confidence:g}); "
+                        f"no blind retry after {att.failure}")
+            return
+        est = self.estimate
+        dx, dy, dyaw = diag.deviation
+        self.estimate = Deviation(float(np.clip(est.dx_m + dx, -0.1, 0.1)),
+                                  float(np.clip(est.dy_m + dy, -0.1, 0.1)),
+                                  float(np.clip(est.dyaw_rad + dyaw, -math.pi / 2, math.pi / 2)))
+        att.decision = "retry"
+        att.reason = (f"{att.failure}: diagnosed {diag.type} {diag.sign:+d} "
+                      f"{diag.magnitude:.4g} {diag.unit} (confidence {diag.confidence:.2f}); "
+                      "back off, retry from Approach")
+        self.stop_reason = att.reason
+
+    def _diagnose(self, trial: Any) -> Any:
+        """The diagnoser's :class:`rcbht.diagnosis.Diagnosis` of one attempt's trial (the
+        taxonomy and pRCBHT beliefs are computed only if the model reads them)."""
+        d = self.diagnoser
+        if hasattr(d, "diagnose_trial"):
+            return d.diagnose_trial(trial, self.prcbht)
+        from rcbht.diagnosis import prepare_input
+
+        return d.diagnose(prepare_input(trial, self.prcbht if d.use_beliefs else None))
+
+    def _abort(self, ctx: StateContext, reason: str) -> None:
+        att = self.current
+        att.decision, att.reason = "abort", reason
+        self.stop_reason = reason
+        ctx.automaton.abort(ctx.signals, reason)
+
+    def retry_ready(self) -> Predicate:
+        """True when the decision is a retry and the back-off is complete."""
+        return _RetryReady(self)
+
+    def failure_at_mating_end(self, settle_s: float) -> Predicate:
+        """True at the end of Mating (``t_state >= settle_s``) when ``verifier`` judges the
+        attempt a failure with P(success) below the policy's bar (computed once)."""
+        return _MatingEndFailure(self, float(settle_s))
+
+    # -- record ----------------------------------------------------------------------------
+    def to_json(self, automaton: Any = None, t_end_s: float | None = None) -> dict:
+        """The run's recovery record (``trial.json`` ``recovery``)."""
+        log = self._log
+        f = np.linalg.norm(np.asarray(log.wrench_S, float).reshape(-1, 6)[:, :3], axis=1) \
+            if log is not None and log.wrench_S else np.zeros(0)
+
+        def peak(a: int | None, b: int | None) -> float | None:
+            if a is None or f.size == 0:
+                return None
+            seg = f[a:b]
+            return float(np.nanmax(seg)) if seg.size else None
+
+        rows = []
+        for i, a in enumerate(self.attempts):
+            nxt = self.attempts[i + 1].log_start if i + 1 < len(self.attempts) else None
+            end = a.recover_log_start if a.recover_log_start is not None else nxt
+            rows.append({
+                "attempt": a.index, "t_start_s": a.t_start_s,
+                "correction": {"dx_m": a.correction[0], "dy_m": a.correction[1],
+                               "dyaw_rad": a.correction[2]},
+                "state_times_s": [[n, t] for n, t in a.state_times],
+                "failure_sensed": a.failure, "t_failure_s": a.t_failure_s,
+                "verdict_at_mating_end": a.verdict, "diagnosis": a.diagnosis,
+                "diagnose_ms": a.diagnose_ms, "decision": a.decision, "reason": a.reason,
+                "decision_time_s": a.decision_time_s,
+                "peak_force_N": peak(a.log_start, end),
+                "backoff_peak_force_N": peak(a.recover_log_start, nxt)
+                if a.decision == "retry" else None,
+            })
+        n = len(self.attempts)
+        last = self.attempts[-1] if self.attempts else None
+        return {
+            "format": "snapsense-recovery/2", "policy": self.policy.to_json(),
+            "n_attempts": n, "n_retries": max(0, n - 1),
+            "stop_reason": self.stop_reason if (last and last.decision == "abort") else (
+                "no failure sensed" if last and last.failure is None else self.stop_reason),
+            "t_last_attempt_s": last.t_start_s if last else None,
+            "attempts": rows,
+            "r_state_note": "R_State.dat lists the last attempt's Approach, Rotation, Snap, "
+            "Mating start times on the run's clock; every attempt is in trial.json recovery "
+            "and automaton_history",
+        }
+
+
+@dataclass(frozen=True, repr=False)
+class _RetryReady(Predicate):
+    recovery: InLoopRecovery
+
+    def __call__(self, s: Signals) -> bool:
+        r = self.recovery
+        return bool(r.attempts) and r.current.decision == "retry" and \
+            s.t_state >= r.policy.backoff_s
+
+    def describe(self) -> str:
+        return f"retry decided and backed off ({self.recovery.policy.backoff_s:g} s)"
+
+
+class _MatingEndFailure(Predicate):
+    def __init__(self, recovery: InLoopRecovery, settle_s: float):
+        self.recovery = recovery
+        self.settle_s = settle_s
+
+    def __call__(self, s: Signals) -> bool:
+        r = self.recovery
+        if s.t_state < self.settle_s or not r.attempts:
+            return False
+        att = r.current
+        if att.verdict is None:
+            states = _states_from_log(r, att)
+            trial = attempt_trial(r._log, att.log_start, att.t_start_s, states,
+                                  (s.t, s.wrench_W), name=f"attempt_{att.index}")
+            v = verdict_of(r.verifier, trial)
+            p = v.get("p_success")
+            v["failed"] = v["verdict"] != "success" and (
+                p is None or p < r.policy.max_failure_p_success)
+            att.verdict = v
+        return bool(att.verdict["failed"])
+
+    def describe(self) -> str:
+        return "verifier: failure at the end of Mating"
+
+
+def _states_from_log(r: InLoopRecovery, att: AttemptRecord) -> list[tuple[str, float]]:
+    """State start times of the attempt from the per-cycle state column of the log."""
+    log = r._log
+    out: list[tuple[str, float]] = []
+    prev = None
+    for t, name in zip(log.time_s[att.log_start:], log.state[att.log_start:], strict=True):
+        if name != prev and name in PIVOT_LOGGED and all(n != name for n, _ in out):
+            out.append((name, t))
+        prev = name
+    if out and out[0][0] == "Approach":
+        out[0] = ("Approach", att.t_start_s)
     return out
 
 
+def recover_state(rig: Rig, recovery: InLoopRecovery, retreat_direction_W: np.ndarray,
+                  retry_state: str = "Approach", name: str = RECOVER) -> State:
+    """The declared ``Recover`` state for any automaton of these templates.
+
+    Add it to the state list, send the strategy's failure transitions (or a guard with
+    ``target=name``) to it, and give the ``retry_state`` (the automaton's initial state)
+    ``on_entry=(recovery.begin_attempt,)``. On entry it diagnoses and decides (an abort goes
+    to ``Abort`` at once, with the reason); then it backs off along
+    ``retreat_direction_W`` and goes to ``retry_state``. Not logged in ``R_State.dat``.
+    """
+    p = recovery.policy
+    return State(
+        name,
+        RetreatTemplate(rig, retreat_direction_W, p.backoff_m, p.backoff_s),
+        transitions=[Transition(recovery.retry_ready(), retry_state,
+                                "recovery: backed off, retry from Approach")],
+        on_entry=(recovery.on_recover,),
+        logged=False,
+    )
 
 
 def bundled_diagnoser_path() -> Path:
@@ -230,32 +396,43 @@ def bundled_diagnoser_path() -> Path:
     return Path(__file__).resolve().parent / "models" / "diagnoser_paper.json"
 
 
-def recover_command(args: Any, config: TrialConfig) -> int:
-    """``snapsense run --recover``: exit 0, or 2 with one line on bad options."""
-    import sys
+def build_recovery(max_retries: int = 2, diagnoser_path: str | Path | None = None,
+                   min_confidence: float = 0.5, verifier_path: str | Path | None = None
+                   ) -> InLoopRecovery:
+    """An :class:`InLoopRecovery` from files (CLI and sweep workers). Raises ``ValueError``
+    (``DiagnosisError``, ``ModelFormatError``) naming the bad option or file."""
+    from rcbht.diagnosis import DeviationDiagnoser
 
-    from rcbht.diagnosis import DeviationDiagnoser, DiagnosisError
+    policy = RecoveryPolicy(max_retries=max_retries, min_confidence=min_confidence)
+    verifier = None if verifier_path is None else load_verifier(verifier_path)
+    diagnoser = DeviationDiagnoser.load(diagnoser_path or bundled_diagnoser_path())
+    return InLoopRecovery(diagnoser, policy, verifier=verifier)
+
+
+def load_verifier(path: str | Path) -> Any:
+    """A SnapVerifier or PRCBHT model file (by its ``format``)."""
+    import json
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such verifier model file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a JSON model file ({exc})") from None
+    fmt = str(data.get("format", "")) if isinstance(data, dict) else ""
+    if fmt.endswith("SnapVerifier"):
+        from rcbht.verifier import SnapVerifier
+
+        return SnapVerifier.from_dict(data, str(path))
+    from rcbht.prcbht import PRCBHT
 
     try:
-        policy = RecoveryPolicy(max_retries=args.max_retries)
-        diagnoser = DeviationDiagnoser.load(args.diagnoser or bundled_diagnoser_path())
-    except (ValueError, DiagnosisError) as exc:
-        print(f"snapsense run: error: {exc}", file=sys.stderr)
-        return 2
-    res = run_with_recovery(replace(config, plot=False, gif_path=None), diagnoser, policy)
-    summary = res.to_json()
-    if args.json:
-        print(json.dumps(summary, sort_keys=True))
-    else:
-        for a in summary["attempts"]:
-            c = a["correction"]
-            print(f"attempt {a['attempt']}: correction dx={c['dx_m']:+.4f} m "
-                  f"dy={c['dy_m']:+.4f} m dyaw={c['dyaw_rad']:+.3f} rad -> {a['outcome']} "
-                  f"({a['end_reason']}); {a['decision']}: {a['reason']}")
-        print(f"final: {res.outcome} after {res.n_attempts} attempt(s), "
-              f"{res.total_time_s:.2f} s ({res.extra_time_s:.2f} s extra)")
-    return 0
+        return PRCBHT.load(path)
+    except Exception as exc:  # noqa: BLE001 - one line naming the file
+        raise ValueError(f"{path}: neither a SnapVerifier nor a pRCBHT model ({exc})") from None
 
 
-__all__ = ["Attempt", "RecoveryPolicy", "RecoveryResult", "bundled_diagnoser_path",
-           "recover_command", "run_with_recovery"]
+__all__ = ["ABORT", "AttemptRecord", "InLoopRecovery", "RECOVER", "RecoveryPolicy",
+           "attempt_trial", "build_recovery", "bundled_diagnoser_path", "load_verifier",
+           "recover_state", "verdict_of"]

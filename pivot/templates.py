@@ -236,3 +236,40 @@ class GuardedPushTemplate(TrackingTemplate):
         p, R = self._xy_target(t)
         z = max(self._z0 - self.speed * (t - self._t0), float(p[2]) - self.depth)
         return np.array([p[0], p[1], z]), R
+
+
+class RetreatTemplate(TrackingTemplate):
+    """Recover's back-off: from the pose where the state finds it, the TCP moves
+    ``distance_m`` along ``direction_W`` (unit vector in W) over ``duration_s`` with the
+    waypoints' cosine profile, attitude held, under the pose controller (the automaton's
+    guards, the wrench limit among them, stay active)."""
+
+    def __init__(self, rig: Rig, direction_W: np.ndarray, distance_m: float = 0.02,
+                 duration_s: float = 1.0, gain_per_cycle: float = 0.8):
+        u = np.asarray(direction_W, float).reshape(3)
+        n = float(np.linalg.norm(u))
+        if not n > 0:
+            raise ValueError(f"direction_W: must be a non-zero vector, got {u.tolist()}")
+        if not (distance_m >= 0 and duration_s > 0):
+            raise ValueError(f"distance_m >= 0 and duration_s > 0 needed, got {distance_m}, "
+                             f"{duration_s}")
+        self.direction_W = u / n
+        self.distance = float(distance_m)
+        self.duration = float(duration_s)
+        self._t0: float | None = None
+        self._p0 = np.zeros(3)
+        self._R0 = np.eye(3)
+        super().__init__(rig, self._retreat_target, gain_per_cycle=gain_per_cycle)
+
+    def enter(self, t: float) -> None:
+        self._t0 = t
+        self._p0 = self.rig.tcp.position().copy()
+        self._R0 = self.rig.tcp.rotation().copy()
+
+    def _retreat_target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        from pivot.waypoints import cosine_blend
+
+        if self._t0 is None:
+            self.enter(t)
+        s = cosine_blend((t - self._t0) / self.duration)
+        return self._p0 + s * self.distance * self.direction_W, self._R0

@@ -131,6 +131,8 @@ class TrialResult:
     ground_truth: the simulator's final assembly state (per-hook engagement, seat gap, ...).
     time_s / wrench_W / wrench_S: the logged filtered wrench (n,), (n, 6), N and N m.
     tcp_pose_W / q_cmd: logged TCP pose (x y z m, OpenHRP rpy rad) and commanded angles.
+    recovery: with in-loop recovery, its record (attempts, diagnoses, decisions; see
+        :meth:`pivot.recovery.InLoopRecovery.to_json`), else None.
     """
 
     config: TrialConfig
@@ -148,6 +150,7 @@ class TrialResult:
     wrench_S: np.ndarray
     tcp_pose_W: np.ndarray
     q_cmd: np.ndarray
+    recovery: dict | None = None
     folder: Path | None = None
 
     @property
@@ -177,7 +180,7 @@ class TrialResult:
             "seed": self.config.seed,
             "deviation": self.config.deviation.to_json(),
             "folder": str(self.folder) if self.folder else None,
-        }
+        } | ({} if self.recovery is None else {"recovery": self.recovery})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -191,23 +194,70 @@ def approach_target_fn(
 ) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
     """t -> (TCP position m, rotation) in W along the waypoints, with the deviation blended
     in over the last segment and carried by the hold (pivot.md §7)."""
-    traj = ApproachTrajectory(start_xyz_rpy, waypoints_W)
-    n = len(waypoints_W)
+    return ApproachTargets(profile, start_xyz_rpy, deviation, waypoints_W).approach
 
-    def target(t: float) -> tuple[np.ndarray, np.ndarray]:
-        xyz, rpy, seg, s = traj.sample(t)
+
+class ApproachTargets:
+    """The Approach and Snap targets of one trial, re-planned by a retry.
+
+    :meth:`approach` (t -> TCP position m, rotation in W): the waypoints from the pose where
+    the attempt started, the world's ``deviation`` blended in over the last segment and held
+    (pivot.md §7), minus the ``estimate`` of that deviation a recovery has made (zero before
+    any retry). :meth:`insertion`: the Snap target, the Approach's final position with the
+    part flat (pitch -pi/2) and the remaining yaw; constant in time.
+
+    :meth:`retarget` starts a new attempt at ``t0_s``: the waypoint times are shifted by
+    ``t0_s`` (the Approach replays its schedule) and the correction is the new estimate. The
+    estimate is subtracted as the generator applies a deviation (including its 5 mm z drop
+    when the estimated dx > 0), so an exact estimate restores the nominal target.
+    """
+
+    def __init__(self, profile: PivotProfile, start_xyz_rpy: np.ndarray, deviation: Deviation,
+                 waypoints_W: np.ndarray):
+        self.profile = profile
+        self.deviation = deviation
+        self.waypoints_W = np.asarray(waypoints_W, float)
+        self.estimate = Deviation()
+        self._plan(np.asarray(start_xyz_rpy, float), 0.0)
+
+    def _plan(self, start_xyz_rpy: np.ndarray, t0_s: float) -> None:
+        wps = self.waypoints_W.copy()
+        if t0_s:
+            wps[:, 0] += t0_s
+        self.t0_s = float(t0_s)
+        self._traj = ApproachTrajectory(start_xyz_rpy, wps, t_start=t0_s)
+        self._n = len(wps)
+        self._p_hold, _ = self.approach(float(wps[-1, 0]) + 1.0)
+        yaw = self.deviation.dyaw_rad - self.estimate.dyaw_rad
+        self._R_flat = rot_z(yaw) @ rot_from_rpy(0.0, -math.pi / 2, 0.0)
+
+    def retarget(self, t0_s: float, start_xyz_rpy: np.ndarray, estimate: Deviation) -> None:
+        """A new attempt from ``start_xyz_rpy`` (TCP x y z m, rpy rad in W) at ``t0_s``, with
+        ``estimate`` (the deviation believed applied) subtracted from the target."""
+        self.estimate = estimate
+        self._plan(np.asarray(start_xyz_rpy, float), float(t0_s))
+
+    def approach(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        xyz, rpy, seg, s = self._traj.sample(t)
         R = rot_from_rpy(*rpy)
+        n = self._n
         if seg < n - 1:
             blend = 0.0
         elif seg == n - 1:
             blend = s
         else:
             blend = 1.0
-        if deviation.is_zero:
-            return xyz, R
-        return apply_deviation(xyz, R, deviation, blend, profile.lower_z_when_dx_m)
+        lower_z = self.profile.lower_z_when_dx_m
+        if self.estimate.is_zero:
+            if self.deviation.is_zero:
+                return xyz, R
+            return apply_deviation(xyz, R, self.deviation, blend, lower_z)
+        p, R = apply_deviation(xyz, R, self.deviation, blend, lower_z)
+        p = p - blend * self.estimate.position_offset_W(lower_z)
+        return p, rot_z(-blend * self.estimate.dyaw_rad) @ R
 
-    return target
+    def insertion(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self._p_hold, self._R_flat
 
 
 def insertion_target_fn(
@@ -252,6 +302,7 @@ def run_trial(
     world: HiroSnapWorld | None = None,
     guards: Sequence[Guard] = (),
     robot: RobotSetup | None = None,
+    recovery: Any = None,
 ) -> TrialResult:
     """Run one trial; never raises on simulation trouble (it aborts and records why).
 
@@ -260,7 +311,10 @@ def run_trial(
     reset with the config's seed); ``guards`` are extra safety guards of the automaton (e.g.
     :class:`pivot.online_hook.VerifierSaysFailed`: abort when the online verifier says a
     state failed); ``robot`` another robot for the same templates (default: HIRO's right
-    arm), with ``world`` a cell for it.
+    arm), with ``world`` a cell for it; ``recovery`` a :class:`pivot.recovery.InLoopRecovery`
+    (the automaton then declares the ``Recover`` state: a sensed failure backs off, diagnoses
+    the attempt's log, corrects the approach target and retries from Approach in the same run;
+    see :mod:`pivot.recovery`).
     """
     wall0 = _time.perf_counter()
     profile = config.resolved_profile()
@@ -304,15 +358,19 @@ def run_trial(
     model.update(q_cmd)
     start = np.concatenate([tcp.position(), rpy_from_rot(tcp.rotation())])
     waypoints = world.approach_waypoints(profile)
-    target = approach_target_fn(profile, start, deviation, waypoints)
-    insertion = insertion_target_fn(target, waypoints, deviation)
-    automaton: Automaton = pivot_approach(rig, profile, target, insertion)
+    targets = ApproachTargets(profile, start, deviation, waypoints)
+    automaton: Automaton = pivot_approach(rig, profile, targets.approach, targets.insertion,
+                                          recovery=recovery)
     if guards:
         automaton.guards = [*automaton.guards, *guards]
+        automaton.check_guards()
     resolver = QPResolver(arm, dt=dt)
     log = TrialLog()
 
     n_max = int(round(profile.max_time_s / dt))
+    if recovery is not None:
+        recovery.bind(log, targets, tcp)
+        n_max = recovery.max_cycles(profile)
     end_reason = "maximum trial time"
     fall = FallDetector(dt)
     t = 0.0
@@ -329,7 +387,8 @@ def run_trial(
         wrench_W = np.concatenate([R_WS @ filtered_S[:3], R_WS @ filtered_S[3:]])
         drop_rate, recent_peak = fall.update(float(wrench_W[2]))
         if k == 0:
-            automaton.start(_signals(t, 0.0, rig, filtered_S, wrench_W, q_cmd, finite, 0.0, 0.0))
+            automaton.start(_signals(t, 0.0, rig, filtered_S, wrench_W, q_cmd, finite, 0.0, 0.0,
+                                     0.0))
         # 2. the state's controller through the QP, integrated onto the command
         state = automaton.current
         if state.controller is not None and not state.terminal and finite:
@@ -342,11 +401,11 @@ def run_trial(
                 model.update(q_cmd)
             else:
                 sig = _signals(t, automaton.time_in_state(t), rig, filtered_S, wrench_W, q_cmd,
-                               finite, drop_rate, recent_peak)
+                               finite, drop_rate, recent_peak, automaton.time_in_attempt(t))
                 automaton.abort(sig, f"QP failure: {res.status.value}: {res.reason}")
         # 3. guards and transitions on the post-update command (pivot.md §6)
         sig = _signals(t, automaton.time_in_state(t), rig, filtered_S, wrench_W, q_cmd, finite,
-                       drop_rate, recent_peak)
+                       drop_rate, recent_peak, automaton.time_in_attempt(t))
         entry = automaton.evaluate(sig)
         state_name = automaton.current.name
         for obs in observers:
@@ -369,8 +428,10 @@ def run_trial(
         world.close()
     outcome = "success" if truth.get("engaged") else "failure"
     history = [(e.name, e.t_start) for e in automaton.history]
-    logged = [(n, t0) for n, t0 in history if n in PIVOT_STATES]
-    failed = _failed_state(outcome, history)
+    # R_State.dat, state_times and failed_state: the last attempt (all of them without retries)
+    last = max(i for i, (n, _) in enumerate(history) if n == automaton.initial)
+    logged = [(n, t0) for n, t0 in history[last:] if n in PIVOT_STATES]
+    failed = _failed_state(outcome, history[last:])
     arrays = log.arrays()
     result = TrialResult(
         config=config,
@@ -388,6 +449,7 @@ def run_trial(
         wrench_S=arrays["wrench_S"],
         tcp_pose_W=arrays["tcp_pose_W"],
         q_cmd=arrays["q_cmd"],
+        recovery=None if recovery is None else recovery.to_json(automaton, t),
     )
     if config.out_dir is not None:
         meta = _trial_meta(result, history)
@@ -439,7 +501,7 @@ def _trial_meta(result: TrialResult, history: Sequence[tuple[str, float]]) -> di
             "nan_sensor_at_s": c.faults.nan_sensor_at_s,
             "qp_failure_at_s": c.faults.qp_failure_at_s,
         },
-    }
+    } | ({} if result.recovery is None else {"recovery": result.recovery})
 
 
 def _tcp_pose(tcp: FrameSensor) -> np.ndarray:
@@ -456,6 +518,7 @@ def _signals(
     finite: bool,
     drop_rate: float,
     recent_peak: float,
+    t_attempt: float,
 ) -> Signals:
     pitch = rpy_from_rot(rig.tcp.rotation())[1]
     return Signals(
@@ -469,6 +532,7 @@ def _signals(
             "pitch_W": float(pitch),
             "force_drop_rate_N_per_s": drop_rate,
             "recent_peak_Fz_W": recent_peak,
+            "t_attempt_s": t_attempt,
         },
     )
 
@@ -496,4 +560,4 @@ class FallDetector:
         return (past - value) / (self.rate_cycles * self.dt), peak
 
 
-__all__ = ["Faults", "RobotSetup", "TrialConfig", "TrialResult", "run_trial"]
+__all__ = ["ApproachTargets", "Faults", "RobotSetup", "TrialConfig", "TrialResult", "run_trial"]

@@ -1,14 +1,26 @@
-"""Diagnose-and-retry recovery (issue 11): options, a recovered failing case, safety."""
+"""In-loop recovery (issue 11): the declared Recover state, options, a recovered failing case,
+safety (wrench limit during a retry, low-confidence diagnosis aborts with the reason)."""
 
 from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
+from pivot.automaton import ABORT, Automaton, Guard, State, Transition
 from pivot.cli import main
-from pivot.recovery import RecoveryPolicy, bundled_diagnoser_path, run_with_recovery
-from pivot.trial import TrialConfig
+from pivot.deviations import Deviation
+from pivot.logs import TrialLog
+from pivot.predicates import Signals, time_in_attempt, time_in_state, value
+from pivot.profiles import get_profile
+from pivot.recovery import InLoopRecovery, RecoveryPolicy, attempt_trial, bundled_diagnoser_path
+from pivot.trial import ApproachTargets, TrialConfig, run_trial
+
+
+def _sig(t, t_state=0.0, **values):
+    z = np.zeros(6)
+    return Signals(t=t, t_state=t_state, wrench_S=z, wrench_W=z, q=np.zeros(6), values=values)
 
 
 def test_policy_rejects_bad_values():
@@ -16,6 +28,8 @@ def test_policy_rejects_bad_values():
         RecoveryPolicy(max_retries=-1)
     with pytest.raises(ValueError, match="min_confidence"):
         RecoveryPolicy(min_confidence=1.5)
+    with pytest.raises(ValueError, match="backoff_m"):
+        RecoveryPolicy(backoff_m=-0.01)
 
 
 def test_cli_bad_recover_options_exit_2_and_write_nothing(tmp_path, capsys):
@@ -27,35 +41,142 @@ def test_cli_bad_recover_options_exit_2_and_write_nothing(tmp_path, capsys):
     assert main(["run", "--recover", "--diagnoser", str(bad), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert "m.json" in err and len(err.splitlines()) == 1
+    assert main(["run", "--recover", "--recover-verifier", str(tmp_path / "none.json"),
+                 "--out", str(out)]) == 2
+    assert "none.json" in capsys.readouterr().err
     assert not out.exists()
 
 
+def test_guard_to_a_recover_state_and_attempt_time():
+    """A guard may target a state other than Abort (never firing in it); a transition into
+    Abort records its label as the abort reason; re-entering the initial state starts an
+    attempt whose clock the runner exposes as t_attempt_s."""
+    states = [
+        State("Approach", transitions=[Transition(time_in_attempt() > 1.0, "Done", "done")]),
+        State("Recover", transitions=[Transition(time_in_state() > 0.5, "Approach", "retry"),
+                                      Transition(value("give_up") > 0.5, ABORT, "gave up")]),
+        State("Done", terminal=True),
+    ]
+    a = Automaton(states, "Approach",
+                  guards=[Guard(value("fail") > 0.5, "sensed failure", target="Recover")])
+    a.start(_sig(0.0))
+    assert a.evaluate(_sig(0.5, 0.5, fail=1.0)).name == "Recover"
+    assert a.evaluate(_sig(0.6, 0.1, fail=1.0)) is None  # not re-fired inside Recover
+    assert a.evaluate(_sig(1.2, 0.7)).name == "Approach"
+    assert a.attempt_start_s == 1.2 and a.n_attempts == 2
+    assert a.time_in_attempt(2.0) == pytest.approx(0.8)
+    # the attempt clock (not the trial clock) gates the initial state's transition
+    assert a.evaluate(_sig(1.5, 0.3, t_attempt_s=a.time_in_attempt(1.5))) is None
+    assert a.evaluate(_sig(2.3, 1.1, t_attempt_s=a.time_in_attempt(2.3))).name == "Done"
+    b = Automaton(states, "Approach",
+                  guards=[Guard(value("fail") > 0.5, "sensed failure", target="Recover")])
+    b.start(_sig(0.0))
+    b.evaluate(_sig(0.1, fail=1.0))
+    b.evaluate(_sig(0.2, give_up=1.0))
+    assert b.aborted and b.abort_reason == "gave up"
+    with pytest.raises(ValueError, match="unknown target state 'Nowhere'"):
+        Automaton(states, "Approach", guards=[Guard(value("x") > 0, "x", target="Nowhere")])
+
+
+def test_retarget_with_an_exact_estimate_restores_the_nominal_target():
+    p = get_profile("paper")
+    wps = np.asarray(p.waypoints, float)
+    start = np.array([0.30, -0.17, 0.10, 0.0, -1.2, 0.0])
+    nominal = ApproachTargets(p, start, Deviation(), wps)
+    for dev in (Deviation(0.006, 0.0, 0.0), Deviation(0.0, -0.004, 0.0),
+                Deviation(0.0, 0.0, 0.2)):
+        tg = ApproachTargets(p, start, dev, wps)
+        t_end = wps[-1, 0] + 1.0
+        assert not np.allclose(tg.approach(t_end)[0], nominal.approach(t_end)[0]) or \
+            not np.allclose(tg.approach(t_end)[1], nominal.approach(t_end)[1])
+        tg.retarget(20.0, start, dev)
+        nominal.retarget(20.0, start, Deviation())
+        for t in (20.0, 22.0, 23.5, 30.0):
+            pa, Ra = tg.approach(t)
+            pb, Rb = nominal.approach(t)
+            assert np.allclose(pa, pb, atol=1e-12) and np.allclose(Ra, Rb, atol=1e-12)
+        assert np.allclose(tg.insertion(30.0)[0], nominal.insertion(30.0)[0], atol=1e-12)
+        assert np.allclose(tg.insertion(30.0)[1], nominal.insertion(30.0)[1], atol=1e-12)
+
+
+def test_attempt_trial_is_relative_to_the_attempt_start():
+    log = TrialLog()
+    for k in range(40):
+        t = round(k * 0.005, 9)
+        log.append(t, np.full(6, 0.1234567 * k), np.zeros(6), np.zeros(6), np.zeros(6), "x")
+    tr = attempt_trial(log, 20, 0.1, [("Approach", 0.1), ("Rotation", 0.15)],
+                       (0.2, np.ones(6)))
+    assert tr.time_s[0] == 0.0 and tr.time_s[-1] == pytest.approx(0.1)
+    assert tr.state_times_s == (0.0, 0.05)
+    assert tr.wrench[0, 0] == float(f"{0.1234567 * 20:g}")
+    assert tr.wrench.shape == (21, 6)
+
+
+class _FixedDiagnoser:
+    """A stand-in diagnoser returning one fixed diagnosis (type, signed value, confidence)."""
+
+    use_beliefs = False
+
+    def __init__(self, kind: str, value: float, p: float):
+        self.kind, self.value, self.p = kind, value, p
+
+    def diagnose(self, item):
+        from rcbht.diagnosis import Diagnosis
+
+        probs = {k: (self.p if k == self.kind else (1 - self.p) / 2) for k in ("x", "y", "yaw")}
+        return Diagnosis(item.name, self.kind, probs, 1 if self.value >= 0 else -1, 1.0,
+                         abs(self.value), 0.001, "rad" if self.kind == "yaw" else "m", [])
+
+
 @pytest.mark.slow
-def test_a_failing_case_is_recovered_safely(tmp_path):
-    """dyaw = 0.3 rad fails nominally (snap timeout); the retry with the diagnosed yaw
-    corrected succeeds, within N retries, no retry above the wrench limit; with an
-    unreachable confidence bar the same failure aborts with the reason instead."""
+def test_a_failing_case_is_recovered_in_one_run(tmp_path):
+    """dyaw = 0.3 rad fails nominally (snap timeout); in one continuous run the automaton
+    enters Recover, diagnoses yaw, backs off and succeeds on the retry; R_State.dat holds the
+    last attempt's four states and still parses with rcbht's reader; no sample of the retry
+    or the back-off above the wrench limit."""
     from rcbht.diagnosis import DeviationDiagnoser
+    from rcbht.trial import read_trial
 
-    diagnoser = DeviationDiagnoser.load(bundled_diagnoser_path())
-    cfg = TrialConfig(out_dir=tmp_path / "rec", dyaw=0.3, seed=4)
-    res = run_with_recovery(cfg, diagnoser, RecoveryPolicy(max_retries=2))
-    assert res.attempts[0].result.outcome == "failure"
+    nominal = run_trial(TrialConfig(dyaw=0.3, seed=4))
+    assert nominal.outcome == "failure"
+    rec = InLoopRecovery(DeviationDiagnoser.load(bundled_diagnoser_path()),
+                         RecoveryPolicy(max_retries=2))
+    res = run_trial(TrialConfig(out_dir=tmp_path / "rec", dyaw=0.3, seed=4), recovery=rec)
     assert res.outcome == "success"
-    assert 2 <= res.n_attempts <= 3
-    for a in res.attempts[1:]:
-        assert a.result.abort_reason is None or "wrench" not in a.result.abort_reason
-        peak = a.result.peak_forces()
-        assert (peak["Fx"] ** 2 + peak["Fy"] ** 2 + peak["Fz"] ** 2) ** 0.5 \
-            <= a.result.profile.wrench_limit_N
-    log = json.loads((tmp_path / "rec" / "recovery.json").read_text())
-    assert [a["decision"] for a in log["attempts"]][-1] == "stop"
-    assert log["attempts"][0]["diagnosis"]["type"] == "yaw"
-    assert (tmp_path / "rec" / "attempt_1" / "R_State.dat").is_file()
-    assert log["extra_time_s"] > 0
+    log = json.loads((tmp_path / "rec" / "trial.json").read_text())["recovery"]
+    assert 2 <= log["n_attempts"] <= 3
+    first = log["attempts"][0]
+    assert first["failure_sensed"] == "snap timeout" and first["decision"] == "retry"
+    assert first["diagnosis"]["type"] == "yaw" and first["decision_time_s"] > 0
+    assert log["attempts"][-1]["failure_sensed"] is None
+    limit = res.profile.wrench_limit_N
+    for a in log["attempts"][1:]:
+        assert a["peak_force_N"] <= limit
+    assert first["backoff_peak_force_N"] <= limit
+    trial = read_trial(tmp_path / "rec")
+    last_start = log["attempts"][-1]["t_start_s"]
+    assert len(trial.state_times_s) == 4 and trial.state_times_s[0] == last_start
+    assert trial.t_end_s == pytest.approx(res.duration_s)
+    assert [n for n, _ in res.state_times] == ["Approach", "Rotation", "Snap", "Mating"]
 
-    careful = run_with_recovery(TrialConfig(out_dir=tmp_path / "careful", dyaw=0.3, seed=4),
-                                diagnoser, RecoveryPolicy(min_confidence=1.0))
-    assert careful.n_attempts == 1 and careful.outcome == "failure"
-    assert careful.attempts[0].decision == "abort"
-    assert careful.stop_reason.startswith("low-confidence diagnosis")
+
+@pytest.mark.slow
+def test_low_confidence_aborts_and_a_wrong_retry_stops_at_the_wrench_limit(tmp_path):
+    """A diagnosis below the confidence bar aborts at once with the reason (one attempt, no
+    back-off); a confident but wrong diagnosis (x -10 mm for a yaw failure) sends the retry
+    into the tray, and the wrench-limit guard aborts it at the first sample above 60 N."""
+    low = InLoopRecovery(_FixedDiagnoser("yaw", 0.3, 0.4), RecoveryPolicy(min_confidence=0.5))
+    res = run_trial(TrialConfig(dyaw=0.3, seed=4), recovery=low)
+    assert res.outcome == "failure" and res.abort_reason.startswith(
+        "recovery: low-confidence diagnosis (yaw +1, confidence 0.40 < 0.5)")
+    assert res.recovery["n_attempts"] == 1
+    assert res.recovery["attempts"][0]["decision"] == "abort"
+
+    wrong = InLoopRecovery(_FixedDiagnoser("x", -0.01, 0.99), RecoveryPolicy(max_retries=1))
+    res = run_trial(TrialConfig(dyaw=0.3, seed=4), recovery=wrong)
+    limit = res.profile.wrench_limit_N
+    assert res.recovery["n_attempts"] == 2
+    assert res.abort_reason == f"wrench above the {limit:g} N limit"
+    start = int(round(res.recovery["attempts"][1]["t_start_s"] / 0.005))
+    f = np.linalg.norm(res.wrench_S[start:, :3], axis=1)
+    assert (f[:-1] <= limit).all() and f[-1] > limit  # aborted on the first sample above
