@@ -248,25 +248,26 @@ class Controller:
         reference = self._reference
         if reference is None and potential.needs_reference:  # not self.active
             return self._idle(State.NO_REFERENCE)
-        sensor = self.sensor
-        measurement = potential.measure(sensor)
-        if not potential.is_finite(sensor, measurement):
-            self._previous_value = None
-            return self._idle(State.UNDEFINED)
         if self._ref_frame_id is not None:
+            if not self.model.q_finite:  # the reference frame's pose is undefined
+                self._previous_value = None
+                return self._idle(State.UNDEFINED)
             T_WA = self.model.data.oMf[self._ref_frame_id]
             reference = potential.reference_in_world(reference, T_WA)
-        pv, J = potential.evaluate_with_jacobian(sensor, measurement, reference)
+        terms = potential.evaluate_sensor(self.sensor, reference)
+        if terms is None:  # NaN/inf measurement
+            self._previous_value = None
+            return self._idle(State.UNDEFINED)
+        value, error, gradient, J = terms
         if self._select:
             if self._columns is not None:
                 J = J[:, self._columns]
             if self._masked:
                 J = J * self.mask
-        value = pv.value
         if not math.isfinite(value):  # J is finite whenever q is (checked by the sensor)
             self._previous_value = None
             return self._idle(State.UNDEFINED)
-        neg_step = self._neg_gain * pv.gradient  # -gain * K e: dq = M(J) neg_step
+        neg_step = self._neg_gain * gradient  # -gain * K e: dq = M(J) neg_step
         gram = None
         if self._transpose:
             # v.dot(J) is J^T v without the transposed view's slower BLAS path
@@ -300,8 +301,8 @@ class Controller:
             lambda: _unit_row(dq),
             [(J, dq.copy() if J is self._identity else J.dot(dq))],
             value,
-            pv.error,
-            pv.gradient,
+            error,
+            gradient,
             None,
             gram,
         )

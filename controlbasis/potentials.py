@@ -120,6 +120,19 @@ class Potential(ABC):
         """Whether the measurement is defined; kinematic values are iff q was finite."""
         return sensor.model.q_finite
 
+    def evaluate_sensor(
+        self, sensor: object, reference: object
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
+        """(value, error, gradient, jacobian) at the sensor's current reading (`reference` in
+        world), or None when the reading is undefined (NaN/inf): what a controller needs every
+        cycle, in one call. Built from `measure`, `is_finite` and `evaluate_with_jacobian`;
+        potentials override it to skip the intermediate objects."""
+        measurement = self.measure(sensor)
+        if not self.is_finite(sensor, measurement):
+            return None
+        pv, J = self.evaluate_with_jacobian(sensor, measurement, reference)
+        return pv.value, pv.error, pv.gradient, J
+
 
 # ------------------------------------------------------------------------ Cartesian
 class PositionPotential(Potential):
@@ -223,6 +236,16 @@ class PosePotential(Potential):
         return self.evaluate_with_jacobian(sensor, measurement, reference)[1]
 
     def evaluate_with_jacobian(self, sensor, measurement, reference):
+        value, e, g, J = self._terms(sensor, measurement, reference)
+        return PotentialValue(value, e, g), J
+
+    def evaluate_sensor(self, sensor, reference):
+        model = sensor.model
+        if not model.q_finite:
+            return None
+        return self._terms(sensor, model._oMf[sensor.frame_index], reference)
+
+    def _terms(self, sensor, measurement, reference):
         # ndarray.dot, not @: for these 3x3..6x7 operands matmul's dispatch costs several
         # times the arithmetic, and this runs every control cycle
         checked = self._checked
@@ -241,7 +264,7 @@ class PosePotential(Potential):
         M[3:, 3:] = pin.Jlog3(R_err).dot(R.T)
         model = sensor.model
         J = M.dot(pin.getFrameJacobian(model.model, model.data, sensor.frame_index, _LWA))
-        return PotentialValue(0.5 * float(e.dot(g)), e, g), J
+        return 0.5 * float(e.dot(g)), e, g, J
 
 
 # ------------------------------------------------------------------------ wrench
@@ -335,6 +358,14 @@ class PosturePotential(_JointSpace):
         e = measurement - reference
         g = e if self._unit_stiffness else self._stiffness * e
         return PotentialValue(0.5 * float(e.dot(g)), e, g), self._selection
+
+    def evaluate_sensor(self, sensor, reference):
+        model = sensor.model
+        if not model.q_finite:
+            return None
+        e = (model.q if self.effector._q_full else self.measure(sensor)) - reference
+        g = e if self._unit_stiffness else self._stiffness * e
+        return 0.5 * float(e.dot(g)), e, g, self._selection
 
 
 class JointLimitBarrier(_JointSpace):
