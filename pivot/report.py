@@ -10,6 +10,15 @@ deviation plane coloured by ground truth, test trials where the verifier disagre
 
 Outputs go to ``SWEEP_DIR/report/`` (or ``--out``): ``report.json``, ``predictions.csv``,
 ``envelope.png`` and the fitted ``model.json`` — each written to a temporary file, then renamed.
+
+``snapsense report NOMINAL_DIR --compare RECOVER_DIR`` (:func:`compare_envelopes`) instead sets
+two sweeps side by side, typically the same plan run without and with ``--recover``: both
+envelopes in one PNG (deviation plane coloured by final ground truth, the common deviation box
+drawn), the success rate inside that box for each, the mean extra simulated time per recovered
+trial (manifest ``extra_s``: time before the last attempt) and, when the two sweeps share
+their trial ids and deviations, the trial-by-trial changes (failures turned successes,
+successes turned failures). Files: ``compare.json`` and ``envelope_compare.png`` in
+``RECOVER_DIR/compare/`` (or ``--out``).
 """
 
 from __future__ import annotations
@@ -276,6 +285,200 @@ def plot_envelope(points: Sequence[tuple[float, float, float, str, int]],
     return path
 
 
+@dataclass
+class EnvelopeSide:
+    """One sweep of a comparison: its folder, trials in the box and their success rate."""
+
+    sweep_dir: str
+    n_trials: int
+    n_in_box: int
+    n_success_in_box: int
+    success_rate_in_box: float | None
+    recover: bool
+    n_recovered: int = 0
+    mean_attempts: float | None = None
+    extra_s_per_recovery: float | None = None
+
+
+@dataclass
+class EnvelopeComparison:
+    """Two sweeps' envelopes in one deviation box (see the module docstring)."""
+
+    box: dict[str, list[float]]
+    nominal: EnvelopeSide
+    recover: EnvelopeSide
+    paired: bool
+    n_failure_to_success: int | None = None
+    n_success_to_failure: int | None = None
+    files: dict[str, str] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def _ok_rows(sweep_dir: Path) -> list[dict]:
+    rows = [r for r in read_manifest(sweep_dir)
+            if r["status"] == "ok" and r["outcome"] in ("success", "failure")]
+    if not rows:
+        raise SweepError(f"{sweep_dir}: no finished trial in the manifest")
+    return rows
+
+
+def _plan_box(sweep_dir: Path, rows: Sequence[dict]) -> dict[str, tuple[float, float]]:
+    """The sweep's deviation ranges (``sweep.json``), else the extent of its trials."""
+    try:
+        plan = json.loads((sweep_dir / "sweep.json").read_text())
+        return {k: (float(plan[f"{k}_range_{u}"][0]), float(plan[f"{k}_range_{u}"][1]))
+                for k, u in (("dx", "m"), ("dy", "m"), ("dyaw", "rad"))}
+    except (OSError, KeyError, ValueError, TypeError, IndexError):
+        return {k: (min(float(r[c]) for r in rows), max(float(r[c]) for r in rows))
+                for k, c in (("dx", "dx_m"), ("dy", "dy_m"), ("dyaw", "dyaw_rad"))}
+
+
+def _in_box(row: dict, box: dict[str, tuple[float, float]]) -> bool:
+    eps = 1e-12
+    return all(box[k][0] - eps <= float(row[c]) <= box[k][1] + eps
+               for k, c in (("dx", "dx_m"), ("dy", "dy_m"), ("dyaw", "dyaw_rad")))
+
+
+def _side(sweep_dir: Path, rows: Sequence[dict], box) -> EnvelopeSide:
+    inside = [r for r in rows if _in_box(r, box)]
+    n_ok = sum(r["outcome"] == "success" for r in inside)
+    recover = "attempts" in rows[0]
+    side = EnvelopeSide(str(sweep_dir), len(rows), len(inside), n_ok,
+                        round(n_ok / len(inside), 4) if inside else None, recover)
+    if recover:
+        rec = [r for r in inside if r.get("recovered") == "1"]
+        side.n_recovered = len(rec)
+        att = [int(r["attempts"]) for r in inside if r.get("attempts")]
+        side.mean_attempts = round(float(np.mean(att)), 3) if att else None
+        side.extra_s_per_recovery = (round(float(np.mean([float(r["extra_s"]) for r in rec])), 3)
+                                     if rec else None)
+    return side
+
+
+def compare_envelopes(nominal_dir: Path | str, recover_dir: Path | str, *,
+                      box: dict[str, tuple[float, float]] | None = None,
+                      out_dir: Path | str | None = None) -> EnvelopeComparison:
+    """Compare two sweeps' success envelopes inside one deviation box (module docstring).
+
+    ``box`` ({"dx": (lo, hi) m, "dy": (lo, hi) m, "dyaw": (lo, hi) rad}) defaults to the
+    intersection of the two sweeps' deviation ranges.
+    """
+    nominal_dir, recover_dir = Path(nominal_dir), Path(recover_dir)
+    a_rows, b_rows = _ok_rows(nominal_dir), _ok_rows(recover_dir)
+    if box is None:
+        ba, bb = _plan_box(nominal_dir, a_rows), _plan_box(recover_dir, b_rows)
+        box = {k: (max(ba[k][0], bb[k][0]), min(ba[k][1], bb[k][1])) for k in ba}
+        empty = [k for k, (lo, hi) in box.items() if lo > hi]
+        if empty:
+            raise SweepError(f"{nominal_dir} and {recover_dir}: their deviation ranges do not "
+                             f"overlap in {', '.join(empty)}; give --box")
+    cmp = EnvelopeComparison(box={k: [float(lo), float(hi)] for k, (lo, hi) in box.items()},
+                             nominal=_side(nominal_dir, a_rows, box),
+                             recover=_side(recover_dir, b_rows, box), paired=False)
+    key = {r["trial_id"]: (r["dx_m"], r["dy_m"], r["dyaw_rad"], r["seed"]) for r in a_rows}
+    other = {r["trial_id"]: (r["dx_m"], r["dy_m"], r["dyaw_rad"], r["seed"]) for r in b_rows}
+    if key == other:
+        cmp.paired = True
+        b_by = {r["trial_id"]: r for r in b_rows}
+        pairs = [(r, b_by[r["trial_id"]]) for r in a_rows if _in_box(r, box)]
+        cmp.n_failure_to_success = sum(a["outcome"] == "failure" and b["outcome"] == "success"
+                                       for a, b in pairs)
+        cmp.n_success_to_failure = sum(a["outcome"] == "success" and b["outcome"] == "failure"
+                                       for a, b in pairs)
+    out = Path(out_dir) if out_dir is not None else recover_dir / "compare"
+    out.mkdir(parents=True, exist_ok=True)
+    png = plot_envelope_pair(a_rows, b_rows, box, out / "envelope_compare.png",
+                             titles=(f"{nominal_dir.name}: nominal", f"{recover_dir.name}: "
+                                     + ("with recovery" if cmp.recover.recover else "second")),
+                             sides=(cmp.nominal, cmp.recover))
+    cmp.files = {"compare": str(out / "compare.json"), "envelope": str(png)}
+    write_atomic(out / "compare.json", (json.dumps(cmp.to_json(), indent=2) + "\n").encode())
+    return cmp
+
+
+def plot_envelope_pair(a_rows: Sequence[dict], b_rows: Sequence[dict], box, path: Path,
+                       titles: tuple[str, str], sides: tuple[EnvelopeSide, EnvelopeSide]
+                       ) -> Path:
+    """Two envelopes side by side (one row per pair of varied deviations), coloured by final
+    ground truth; a retry that succeeded is ringed; the common box drawn dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    both = np.array([[float(r[c]) for c in ("dx_m", "dy_m", "dyaw_rad")]
+                     for r in [*a_rows, *b_rows]], float)
+    varied = [k for k in range(3) if np.ptp(both[:, k]) > 0] or [0, 1]
+    if len(varied) == 1:
+        varied = [varied[0], (varied[0] + 1) % 3]
+    pairs = [(a, b) for i, a in enumerate(varied) for b in varied[i + 1:]]
+    fig, axes = plt.subplots(len(pairs), 2, figsize=(9.6, 4.2 * len(pairs)), squeeze=False)
+    names = ("dx", "dy", "dyaw")
+    for row_axes, (a, b) in zip(axes, pairs, strict=True):
+        for ax, rows, title, side in zip(row_axes, (a_rows, b_rows), titles, sides,
+                                         strict=True):
+            v = np.array([[float(r[c]) for c in ("dx_m", "dy_m", "dyaw_rad")] for r in rows])
+            outcome = np.array([r["outcome"] for r in rows])
+            for label, colour in (("success", "tab:green"), ("failure", "tab:red")):
+                m = outcome == label
+                ax.scatter(v[m, a] * AXES[a][2], v[m, b] * AXES[b][2], s=16, c=colour,
+                           alpha=0.8, edgecolors="none", label=f"{label} (final ground truth)")
+            rec = np.array([r.get("recovered") == "1" for r in rows])
+            if rec.any():
+                ax.scatter(v[rec, a] * AXES[a][2], v[rec, b] * AXES[b][2], s=70,
+                           facecolors="none", edgecolors="black", linewidths=1.2,
+                           label="recovered by a retry")
+            lo_a, hi_a = (x * AXES[a][2] for x in box[names[a]])
+            lo_b, hi_b = (x * AXES[b][2] for x in box[names[b]])
+            ax.add_patch(Rectangle((lo_a, lo_b), hi_a - lo_a, hi_b - lo_b, fill=False,
+                                   ls="--", lw=1.0, ec="0.3"))
+            rate = ("n/a" if side.success_rate_in_box is None
+                    else f"{side.success_rate_in_box:.0%}")
+            ax.set_title(f"{title}\nsuccess in box {side.n_success_in_box}/{side.n_in_box} "
+                         f"({rate})", fontsize=9)
+            ax.set_xlabel(AXES[a][1])
+            ax.set_ylabel(AXES[b][1])
+            ax.grid(alpha=0.3)
+        row_axes[0].legend(loc="best", fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.chmod(tmp, usual_file_mode())
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        Path(tmp).unlink(missing_ok=True)
+    return path
+
+
+def format_comparison(cmp: EnvelopeComparison) -> str:
+    """One screen: the box, success rate in it per sweep, recovery figures."""
+    b = cmp.box
+    lines = [f"deviation box: dx [{b['dx'][0] * 1e3:g}, {b['dx'][1] * 1e3:g}] mm, "
+             f"dy [{b['dy'][0] * 1e3:g}, {b['dy'][1] * 1e3:g}] mm, "
+             f"dyaw [{b['dyaw'][0]:g}, {b['dyaw'][1]:g}] rad"]
+    for name, s in (("nominal", cmp.nominal), ("recover", cmp.recover)):
+        rate = "n/a" if s.success_rate_in_box is None else f"{s.success_rate_in_box:.3f}"
+        line = (f"  {name:8s} {s.sweep_dir}: success in box {s.n_success_in_box}/{s.n_in_box} "
+                f"= {rate}")
+        if s.recover:
+            extra = "n/a" if s.extra_s_per_recovery is None else f"{s.extra_s_per_recovery:.2f} s"
+            line += (f"; {s.n_recovered} recovered by a retry, mean attempts {s.mean_attempts}, "
+                     f"mean extra time per recovered trial {extra}")
+        lines.append(line)
+    if cmp.paired:
+        lines.append(f"  same trials: {cmp.n_failure_to_success} failures turned successes, "
+                     f"{cmp.n_success_to_failure} successes turned failures")
+    lines.append(f"envelopes: {cmp.files.get('envelope', '')}")
+    return "\n".join(lines)
+
+
 def format_report(report: SweepReport) -> str:
     """A one-screen text summary of the report."""
     fsa = ("n/a" if report.failed_state_accuracy is None
@@ -317,6 +520,14 @@ def add_report_arguments(parser) -> None:
                         help="where to write the report (default SWEEP_DIR/report)")
     parser.add_argument("--json", action="store_true",
                         help="no progress bar; print the figures as one JSON line")
+    parser.add_argument("--compare", type=Path, default=None, metavar="SWEEP_DIR2",
+                        help="instead of the verifier report: both envelopes side by side "
+                        "(SWEEP_DIR nominal, SWEEP_DIR2 e.g. the same plan with --recover), "
+                        "success rate in the common deviation box, extra time per recovery")
+    parser.add_argument("--box", nargs=6, type=float, default=None,
+                        metavar=("DX0", "DX1", "DY0", "DY1", "DYAW0", "DYAW1"),
+                        help="with --compare: the deviation box (m, m, rad; default: the "
+                        "intersection of the two sweeps' ranges)")
 
 
 def report_command(args) -> int:
@@ -328,6 +539,19 @@ def report_command(args) -> int:
     except ImportError:  # pragma: no cover - rcbht always ships with pivot
         TrialFormatError = ValueError  # noqa: N806
     try:
+        if getattr(args, "compare", None) is not None:
+            box = None
+            if args.box is not None:
+                v = args.box
+                box = {"dx": (v[0], v[1]), "dy": (v[2], v[3]), "dyaw": (v[4], v[5])}
+                bad = [k for k, (lo, hi) in box.items() if not lo <= hi]
+                if bad:
+                    raise SweepError(f"--box: {', '.join(bad)} needs low <= high")
+            cmp = compare_envelopes(args.sweep_dir, args.compare, box=box, out_dir=args.out)
+            print(json.dumps(cmp.to_json()) if args.json else format_comparison(cmp))
+            return 0
+        if getattr(args, "box", None) is not None:
+            raise SweepError("--box needs --compare")
         report = evaluate_sweep(args.sweep_dir, test_fraction=args.test_fraction, seed=args.seed,
                                 out_dir=args.out, progress=False if args.json else None)
     except (SweepError, TrialFormatError) as exc:

@@ -119,6 +119,7 @@ class SweepPlan:
     dy_range_m: tuple[float, float] = (0.0, 0.0)
     dyaw_range_rad: tuple[float, float] = (0.0, 0.0)
     seed: int = 0
+    strategy: dict | None = None  # e.g. the recovery options; in sweep.json only when set
 
     def __post_init__(self) -> None:
         if self.n < 1:
@@ -158,9 +159,12 @@ class SweepPlan:
         return [TrialSpec(i, seeds[i], *deviations[i]) for i in range(self.n)]
 
     def to_json(self) -> dict:
-        return {"format_version": SWEEP_FORMAT_VERSION, "n": self.n, "mode": self.mode,
-                "dx_range_m": list(self.dx_range_m), "dy_range_m": list(self.dy_range_m),
-                "dyaw_range_rad": list(self.dyaw_range_rad), "seed": self.seed}
+        out = {"format_version": SWEEP_FORMAT_VERSION, "n": self.n, "mode": self.mode,
+               "dx_range_m": list(self.dx_range_m), "dy_range_m": list(self.dy_range_m),
+               "dyaw_range_rad": list(self.dyaw_range_rad), "seed": self.seed}
+        if self.strategy is not None:
+            out["strategy"] = self.strategy
+        return out
 
 
 def grid_deviations(
@@ -207,11 +211,19 @@ class TrialRunner(Protocol):
 class PivotTrialRunner:
     """The real trial: :func:`pivot.trial.run_trial` with the spec's seed and deviations.
 
-    ``max_time_s`` overrides the profile's maximum trial length (s) when given.
+    ``max_time_s`` overrides the profile's maximum trial length (s) when given. ``recover``:
+    in-loop recovery (:mod:`pivot.recovery`) with at most ``max_retries`` retries, the
+    diagnoser file ``diagnoser`` (default: bundled), ``min_confidence`` and the optional
+    Mating-end ``recover_verifier`` file.
     """
 
     profile: str = "paper"
     max_time_s: float | None = None
+    recover: bool = False
+    max_retries: int = 2
+    diagnoser: str | None = None
+    min_confidence: float = 0.5
+    recover_verifier: str | None = None
 
     def __call__(self, spec: TrialSpec, trial_dir: Path) -> None:
         from pivot import trial as pivot_trial  # imported in the worker, after spawn
@@ -219,7 +231,21 @@ class PivotTrialRunner:
         config = pivot_trial.TrialConfig(
             out_dir=trial_dir, dx=spec.dx_m, dy=spec.dy_m, dyaw=spec.dyaw_rad,
             seed=spec.seed, profile=self.profile, max_time_s=self.max_time_s)
-        pivot_trial.run_trial(config)
+        recovery = None
+        if self.recover:
+            from pivot.recovery import build_recovery
+
+            recovery = build_recovery(self.max_retries, self.diagnoser, self.min_confidence,
+                                      self.recover_verifier)
+        pivot_trial.run_trial(config, recovery=recovery)
+
+    def strategy(self) -> dict | None:
+        """The recovery options for ``sweep.json`` (None without recovery)."""
+        if not self.recover:
+            return None
+        return {"recover": True, "max_retries": self.max_retries,
+                "diagnoser": self.diagnoser or "bundled", "min_confidence": self.min_confidence,
+                "recover_verifier": self.recover_verifier}
 
 
     def check(self, plan: SweepPlan) -> None:
@@ -231,6 +257,14 @@ class PivotTrialRunner:
             get_profile(self.profile)
         except (KeyError, ValueError) as exc:
             raise SweepError(f"--profile {self.profile}: {exc}") from None
+        if self.recover:
+            from pivot.recovery import build_recovery
+
+            try:
+                build_recovery(self.max_retries, self.diagnoser, self.min_confidence,
+                               self.recover_verifier)
+            except (ValueError, FileNotFoundError) as exc:
+                raise SweepError(f"--recover: {exc}") from None
         for dx in plan.dx_range_m:
             for dy in plan.dy_range_m:
                 for dyaw in plan.dyaw_range_rad:
@@ -298,6 +332,9 @@ def _one_line(text: str, limit: int = 300) -> str:
 MANIFEST_FIXED = ["trial_id", "status", "seed", "dx_m", "dy_m", "dyaw_rad", "outcome",
                   "failed_state", "n_hooks_engaged"]
 MANIFEST_TAIL = ["abort_reason", "error", "wall_s"]
+MANIFEST_RECOVERY = ["attempts", "recovered", "extra_s"]
+"""Columns of a sweep run with recovery: attempts made, 1 when a retry ended in success, and
+the simulated seconds spent before the last attempt (failed attempts and back-offs)."""
 
 
 @dataclass
@@ -312,8 +349,9 @@ class TrialRow:
     abort_reason: str = ""
     error: str = ""
     wall_s: float = float("nan")
+    recovery: dict | None = None
 
-    def as_dict(self, hook_names: Sequence[str]) -> dict[str, str]:
+    def as_dict(self, hook_names: Sequence[str], with_recovery: bool = False) -> dict[str, str]:
         row = {"trial_id": self.spec.trial_id, "status": self.status,
                "seed": str(self.spec.seed), "dx_m": repr(self.spec.dx_m),
                "dy_m": repr(self.spec.dy_m), "dyaw_rad": repr(self.spec.dyaw_rad),
@@ -323,6 +361,13 @@ class TrialRow:
         for name in hook_names:
             value = self.hooks_engaged.get(name)
             row[f"engaged_{name}"] = "" if value is None else str(int(bool(value)))
+        if with_recovery:
+            r = self.recovery or {}
+            n = r.get("n_attempts")
+            row.update(attempts="" if n is None else str(n),
+                       recovered="" if n is None else str(int(n > 1 and
+                                                              self.outcome == "success")),
+                       extra_s="" if n is None else repr(float(r.get("t_last_attempt_s") or 0.0)))
         row.update(abort_reason=self.abort_reason, error=self.error,
                    wall_s="" if math.isnan(self.wall_s) else f"{self.wall_s:.3f}")
         return row
@@ -349,7 +394,8 @@ def _row_from_trial_json(spec: TrialSpec, trial_json: dict, wall_s: float) -> Tr
     return TrialRow(spec, "ok", outcome=str(trial_json.get("outcome", "")),
                     failed_state="" if failed is None else str(failed),
                     hooks_engaged=hook_engagement(trial_json),
-                    abort_reason=_abort_reason(trial_json), wall_s=wall_s)
+                    abort_reason=_abort_reason(trial_json), wall_s=wall_s,
+                    recovery=trial_json.get("recovery"))
 
 
 class SweepFolder:
@@ -463,12 +509,14 @@ class SweepFolder:
         """Rewrite manifest.csv (and labels.csv) atomically, sorted by trial id."""
         ordered = [rows[i] for i in sorted(rows)]
         hooks = sorted({h for r in ordered for h in r.hooks_engaged})
-        columns = MANIFEST_FIXED + [f"engaged_{h}" for h in hooks] + MANIFEST_TAIL
+        with_recovery = self.plan.strategy is not None and bool(self.plan.strategy.get("recover"))
+        columns = MANIFEST_FIXED + [f"engaged_{h}" for h in hooks] + (
+            MANIFEST_RECOVERY if with_recovery else []) + MANIFEST_TAIL
         buf = io.StringIO()
         writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
         writer.writeheader()
         for row in ordered:
-            writer.writerow(row.as_dict(hooks))
+            writer.writerow(row.as_dict(hooks, with_recovery))
         write_atomic(self.root / MANIFEST_NAME, buf.getvalue().encode())
         labels = io.StringIO()
         labels.write("trial_id,label\n")
@@ -536,6 +584,7 @@ class SweepSummary:
     n_ran: int = 0
     n_crashed: int = 0
     n_success: int = 0
+    n_recovered: int = 0  # with --recover: successes after at least one retry
     n_failure: int = 0
     wall_s: float = 0.0
     interrupted: bool = False
@@ -782,6 +831,9 @@ def run_sweep(
         summary.n_crashed = sum(r.status == "crashed" for r in final.values())
         summary.n_success = sum(r.outcome == "success" for r in final.values())
         summary.n_failure = sum(r.outcome == "failure" for r in final.values())
+        summary.n_recovered = sum(r.outcome == "success" and r.recovery is not None
+                                  and r.recovery.get("n_attempts", 1) > 1
+                                  for r in final.values())
         summary.wall_s = round(time.perf_counter() - start, 3)
         summary.manifest = str(folder.root / MANIFEST_NAME)
         summary.interrupted = bool(interrupt.count)
@@ -822,6 +874,9 @@ def add_sweep_arguments(parser) -> None:
                         help="Ray cluster to join ('auto', HOST:6379 or ray://HOST:10001)")
     parser.add_argument("--json", action="store_true",
                         help="no progress bar; print the summary as one JSON line")
+    from pivot.cli import add_recover_arguments
+
+    add_recover_arguments(parser)
 
 
 def sweep_command(args) -> int:
@@ -829,10 +884,15 @@ def sweep_command(args) -> int:
     try:
         if args.ray_address and args.backend != "ray":
             raise SweepError("--ray-address needs --backend ray")
+        runner = PivotTrialRunner(
+            profile=args.profile, recover=args.recover, max_retries=args.max_retries,
+            diagnoser=None if args.diagnoser is None else str(args.diagnoser),
+            min_confidence=args.min_confidence,
+            recover_verifier=None if args.recover_verifier is None else
+            str(args.recover_verifier))
         plan = SweepPlan(n=args.n, mode=args.mode, dx_range_m=tuple(args.dx_range),
                          dy_range_m=tuple(args.dy_range), dyaw_range_rad=tuple(args.dyaw_range),
-                         seed=args.seed)
-        runner = PivotTrialRunner(profile=args.profile)
+                         seed=args.seed, strategy=runner.strategy())
         runner.check(plan)
         summary = run_sweep(plan, args.out, runner=runner, workers=args.workers,
                             backend=args.backend, ray_address=args.ray_address,
@@ -851,7 +911,9 @@ def sweep_command(args) -> int:
         print(json.dumps(summary.to_json()))
     else:
         print(f"sweep {summary.out_dir}: {summary.n_finished} of {summary.n_planned} trials done "
-              f"({summary.n_success} success, {summary.n_failure} failure, {summary.n_crashed} "
+              f"({summary.n_success} success"
+              + (f" ({summary.n_recovered} after a retry)" if args.recover else "")
+              + f", {summary.n_failure} failure, {summary.n_crashed} "
               f"crashed; {summary.n_ran} run now, {summary.n_skipped} already done) in "
               f"{summary.wall_s:.1f} s -> {summary.manifest}")
     return 1 if summary.n_crashed else 0

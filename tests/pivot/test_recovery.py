@@ -4,6 +4,7 @@ safety (wrench limit during a retry, low-confidence diagnosis aborts with the re
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from pivot.predicates import Signals, time_in_attempt, time_in_state, value
 from pivot.profiles import get_profile
 from pivot.recovery import InLoopRecovery, RecoveryPolicy, attempt_trial, bundled_diagnoser_path
 from pivot.trial import ApproachTargets, TrialConfig, run_trial
+from tests.pivot.test_sweep import PLAN, FakeTrial
 
 
 def _sig(t, t_state=0.0, **values):
@@ -180,3 +182,56 @@ def test_low_confidence_aborts_and_a_wrong_retry_stops_at_the_wrench_limit(tmp_p
     start = int(round(res.recovery["attempts"][1]["t_start_s"] / 0.005))
     f = np.linalg.norm(res.wrench_S[start:, :3], axis=1)
     assert (f[:-1] <= limit).all() and f[-1] > limit  # aborted on the first sample above
+
+
+@dataclass(frozen=True)
+class Recovering(FakeTrial):
+    """FakeTrial plus a recovery record: |dx| > 5 mm retries once, and succeeds if dx > 0."""
+
+    def __call__(self, spec, trial_dir):
+        super().__call__(spec, trial_dir)
+        path = trial_dir / "trial.json"
+        j = json.loads(path.read_text())
+        retried = abs(spec.dx_m) > 0.005
+        if retried and spec.dx_m > 0:
+            j.update(outcome="success", failed_state=None)
+        j["recovery"] = {"n_attempts": 2 if retried else 1,
+                         "t_last_attempt_s": 12.5 if retried else 0.0}
+        path.write_text(json.dumps(j))
+
+
+def test_sweep_manifest_and_report_compare_with_recovery(tmp_path, capsys):
+    """A sweep with a recovery strategy gains the attempts / recovered / extra_s columns (a
+    nominal one does not); `snapsense report A --compare B` gives the success rate in the
+    common box for each, the trial-by-trial changes and the extra time per recovered trial."""
+    from dataclasses import replace
+
+    from pivot.report import compare_envelopes
+    from pivot.sweep import read_manifest, run_sweep
+
+    nominal, recover = tmp_path / "nominal", tmp_path / "recover"
+    run_sweep(PLAN, nominal, runner=FakeTrial(), progress=False)
+    run_sweep(replace(PLAN, strategy={"recover": True, "max_retries": 2}), recover,
+              runner=Recovering(), progress=False)
+    assert "attempts" not in read_manifest(nominal)[0]
+    rows = read_manifest(recover)
+    assert {"attempts", "recovered", "extra_s"} <= set(rows[0])
+    a_rows = read_manifest(nominal)
+    n_fail_pos = sum(float(r["dx_m"]) > 0.005 for r in a_rows)
+    n_ok = sum(r["outcome"] == "success" for r in a_rows)
+    assert n_fail_pos > 0
+    cmp = compare_envelopes(nominal, recover)
+    assert cmp.paired and cmp.n_success_to_failure == 0
+    assert cmp.n_failure_to_success == n_fail_pos
+    assert cmp.nominal.success_rate_in_box == pytest.approx(n_ok / PLAN.n, abs=1e-4)
+    assert cmp.recover.success_rate_in_box == pytest.approx((n_ok + n_fail_pos) / PLAN.n,
+                                                            abs=1e-4)
+    assert cmp.recover.n_recovered == n_fail_pos and cmp.recover.extra_s_per_recovery == 12.5
+    assert (recover / "compare" / "envelope_compare.png").stat().st_size > 1000
+    assert main(["report", str(nominal), "--compare", str(recover), "--json",
+                 "--box", "0", "0.01", "-0.005", "0.005", "-0.3", "0.3"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["box"]["dx"] == [0.0, 0.01]
+    assert out["recover"]["n_in_box"] == sum(float(r["dx_m"]) >= 0 for r in a_rows)
+    assert main(["report", str(nominal), "--box", "0", "1", "0", "1", "0", "1"]) == 2
+    assert "--box needs --compare" in capsys.readouterr().err
