@@ -160,6 +160,10 @@ class AnnularCapParams:
             out.append(b)
         return out
 
+    def seat_support_points(self) -> list[tuple[float, float, float]]:
+        """None: the cap seats on its four raised land segments."""
+        return []
+
     def seat_gap_tolerance_m(self) -> float:
         """Half the free travel left after the bead passes the groove ledge (see
         CoverTrayParams.seat_gap_tolerance_m for the reasoning)."""

@@ -79,11 +79,13 @@ class GroundTruthProbe:
     """Reads the hook and part poses from PyBullet and evaluates the catches."""
 
     def __init__(self, template, sites: list[HookSite], hand: int, part_link: int,
-                 hook_joints: list[int], tray: int, tray_pose_world: Pose, cid: int):
+                 hook_joints: list[int], tray: int, tray_pose_world: Pose, cid: int,
+                 seat: int | None = None):
         self.template = template
         self.sites = sites
         self.hand, self.part_link, self.hook_joints = hand, part_link, hook_joints
         self.tray, self.cid = tray, cid
+        self.female_bodies = [tray] + ([seat] if seat is not None else [])  # seat support body
         self.F_inv = tray_pose_world.inverse()
         self.site_inv = [site_pose_in_m(s).inverse() for s in sites]
         self.hook = template.hook
@@ -108,7 +110,8 @@ class GroundTruthProbe:
                        and c[0] > cat.land_x + 0.5 * self.need)
             hooks.append(HookState(site.name, float(q), float(self.hook.deflection_m(q)),
                                    (float(c[0]), float(c[1]), float(c[2])), eng))
-        cps = p.getContactPoints(self.hand, self.tray, physicsClientId=cid)
+        cps = [cp for body in self.female_bodies
+               for cp in p.getContactPoints(self.hand, body, physicsClientId=cid)]
         # penetration: points that carried >= LOADED_N in the last step (the solver is holding
         # them); overlap: also the points that came into overlap during the step's integration
         # and are resolved by the next steps (about one step of travel at an impact,

@@ -12,10 +12,17 @@ hulls on child links are inflated by 1 mm, seams cost sharpness, contact points 
   face at the bow's apex X = +22.5, so the pivot edge is a straight line;
 - the domed top plate, holes, ribs, bosses, notches and feet are left out (the feet are merged
   into the floor); the cover is a solid shell box above the skirt (nothing reaches inside it);
-- the end-wall tops are 0.05 mm below the rim, so the cover seats on the two long rims
-  (8 contact points instead of 16: a statically determinate seat that the solver resolves
-  faster and without spurious moments; the real lip "seats on either the rim or the rebate
-  floor", parts.md 4.3);
+- the seat is one frictionless support point midway between the two long rims
+  (`seat_support_points`, a separate static body built by the world), and the rim and
+  end-wall tops are 0.05 mm below it: the kinematic hand already holds the cover in the five
+  non-axial degrees of freedom, so a flat, frictional seat (8 rim points) made the split of
+  lateral force and moment between hand and seat statically indeterminate: the solver never
+  converged (50 of 50 iterations) and the seated Fx, Fy, Mx, My were solver noise (measured
+  -1.3..+6.9 N, changing with the iteration count). The point carries only the push along
+  the insertion axis: the seated wrench is determinate (lateral force ~0.1 N) and a seated
+  step costs less than half of what it did (~10 solver iterations instead of 50). A cover tilted by
+  more than ~0.13 deg still lands on the rims (friction 0.3), so the pivot and the rim jams
+  work as before, on an edge 0.05 mm lower. `seat_support="rims"` restores the flat rim seat;
 - the lip is kept (it locates the cover in the rebate and jams on the rim when misaligned),
   made at most rebate width - 0.2 mm thick so that it fits the straightened far rebate, with
   0.1 mm clearance each side;
@@ -70,6 +77,7 @@ class SnapTemplate(Protocol):
     def hook_sites(self) -> list[HookSite]: ...
     def female_boxes(self) -> list[Box]: ...
     def female_collision_boxes(self) -> list[Box]: ...
+    def seat_support_points(self) -> list[tuple[float, float, float]]: ...
     def seat_gap_tolerance_m(self) -> float: ...
 
 
@@ -111,7 +119,11 @@ class CoverTrayParams:
     lip_thickness_mm: float = 0.8
     lip_clearance_mm: float = 0.1
     lip: bool = True                       # False: no lip (cheaper contacts, no lip jams)
-    end_wall_relief_mm: float = 0.05       # end-wall tops below the rim: seat on 2 rims only
+    end_wall_relief_mm: float = 0.05       # end-wall tops below the seat plane
+    seat_support: str = "point"            # "point": frictionless seat point, rims relieved;
+    #                                        "rims": the cover seats on the two long rims
+    rim_relief_mm: float = 0.05            # rim tops below the seat plane ("point" only)
+    seat_pad_mm: float = 0.4               # edge of the vertex-up cube that is the seat point
     cover_mass_kg: float = 7.5e-3          # hiro.md 4 (PC/ABS mesh integral)
     cover_com_mm: tuple[float, float, float] = (-0.16, -2.81, 4.38)
     cover_inertia_kgm2: tuple[float, float, float] = (3.58e-6, 1.51e-6, 5.00e-6)
@@ -119,6 +131,9 @@ class CoverTrayParams:
     visual_mesh: str | None = None         # optional visual mesh of the cover (M frame, m)
 
     def validate(self) -> None:
+        if self.seat_support not in ("point", "rims"):
+            raise SnapParameterError(f"seat_support: must be 'point' or 'rims', got "
+                                     f"{self.seat_support!r}")
         if self.snap_count not in (1, 2, 4):
             raise SnapParameterError(f"snap_count: must be 1, 2 or 4, got {self.snap_count!r}")
         self.hook.validate()
@@ -126,7 +141,10 @@ class CoverTrayParams:
                          "ledge_below_rim_mm", "pocket_height_mm", "pocket_depth_mm",
                          "pocket_width_mm", "tray_height_mm", "floor_thickness_mm",
                          "cover_height_mm", "lip_height_mm", "lip_thickness_mm", "cover_mass_kg",
-                         "friction"))
+                         "friction", "seat_pad_mm"))
+        if self.seat_support == "point" and not 0 < self.rim_relief_mm < self.rebate_depth_mm:
+            raise SnapParameterError(f"rim_relief_mm: must be > 0 and below rebate_depth_mm "
+                                     f"({self.rebate_depth_mm}), got {self.rim_relief_mm!r}")
         if not (self.outer_near_x_mm < self.inner_near_x_mm < 0 < self.inner_far_x_mm
                 < self.outer_far_x_mm):
             raise SnapParameterError("inner_near_x_mm/inner_far_x_mm: walls must satisfy "
@@ -240,10 +258,11 @@ class CoverTrayParams:
         pockets: dict[str, list[float]] = {"near": [], "far": []}
         for side, y in self.snap_positions_y_mm():
             pockets[side].append(y)
+        z_rim = -self.rim_relief_mm if self.seat_support == "point" else 0.0
         for side, x_out, x_in, reb, sgn in (
                 ("near", self.outer_near_x_mm, self.inner_near_x_mm, self.rebate_near_mm, -1.0),
                 ("far", self.outer_far_x_mm, self.inner_far_x_mm, self.rebate_far_mm, 1.0)):
-            boxes.append(_box(x_out, x_in + sgn * reb, y0, y1, zr, 0.0))      # rim (seat)
+            boxes.append(_box(x_out, x_in + sgn * reb, y0, y1, zr, z_rim))    # rim
             boxes.append(_box(x_out, x_in, y0, y1, zl, zr))                     # catch land
             x_back = x_in + sgn * self.pocket_depth_mm
             ys = sorted(pockets[side])
@@ -259,6 +278,19 @@ class CoverTrayParams:
         boxes.append(_box(self.inner_near_x_mm, self.inner_far_x_mm, y0, iy0, zf, ze))
         boxes.append(_box(self.inner_near_x_mm, self.inner_far_x_mm, iy1, y1, zf, ze))
         return boxes
+
+    def seat_support_points(self) -> list[tuple[float, float, float]]:
+        """Seat support points in F (m), each a frictionless vertex-up cube of edge
+        `seat_pad_mm` whose top vertex lies in the seat plane, on a static body of its own (the
+        world builds it; friction is per body in PyBullet). "point": one, midway between the
+        two long rims' centre lines, at mid-length (where a flat cover pressed along the tool
+        axis puts the resultant of the two rims' equal shares); "rims": none."""
+        if self.seat_support != "point":
+            return []
+        x_near = (self.outer_near_x_mm + self.inner_near_x_mm - self.rebate_near_mm) / 2
+        x_far = (self.outer_far_x_mm + self.inner_far_x_mm + self.rebate_far_mm) / 2
+        y0, y1 = self.outer_y_mm
+        return [((x_near + x_far) / 2 * MM, (y0 + y1) / 2 * MM, 0.0)]
 
     def seat_gap_tolerance_m(self) -> float:
         """Seated when the gap is below half the free travel left after the snap (from the

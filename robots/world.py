@@ -29,24 +29,17 @@ resolved by the next steps; `AssemblyState.penetration_m` counts loaded points o
 Sensor samples at the control rate are the mean over the period's physics steps; the
 physics-rate stream of the last period is `wrench_sensor_physics_rate()`.
 
-Speed (benchmarks/sim_speed.py, one core, CPU time): ~7-10x real time at 1 kHz on the shared,
-loaded dev machine (load average 5-9 on 2 cores; 0.56-0.75 of snap-sim's own 4-hook scene run
-in the same process), ~21-30x with WorldConfig(physics_hz=500, control_hz=100,
-solver_iterations=20) and 60 g hooks. The springs run inside PyBullet (pdControlPlugin) and
-the per-step Python is ~20 us. Where the rest goes: a free-air step costs ~35 us, a seated
-one ~120-170 us (loaded machine): ~2/3 of it is setting up the 24 seat contact rows through the
-hand multibody (a seated step with 10 iterations still costs 110 us), the rest is iterations:
-once the cover is pressed onto the seat the solver always uses all 50 (remaining residual
-1e-3-1e-2 at the 80 N hold, ~1e-6 at 13 N; threshold 1e-6). The cause is that the seated
-clamp is statically indeterminate: the kinematic hand constraint locks the 5 non-axial DoF of
-the flange/part, and the 8 seat contacts (with friction) resist the same DoF, so the split of
-lateral force and moment between hand and seat has no unique solution and PGS never settles
-(measured: frictionless, hard contacts, no hook rows: still 50 iterations; a 100 kg hand base
-moves the seated Fx from -1.5 to -7.2 N). snap-sim's scene converges in 3-4 because its 13 N
-seated load sits on a single contact point (a stable vertex of the same indeterminate
-problem). Fewer iterations change those indeterminate components and the click (20
-iterations: seated Fy -0.9 -> +4.6 N, click 48 -> 36 N, peak -1.5 %; and only ~10 % faster),
-so the default stays at 50.
+Speed (benchmarks/sim_speed.py, one core, CPU time): ~18x real time at 1 kHz on the shared
+dev machine at load average 4.4 (the former flat rim seat: 11.3x in the same conditions),
+~27x with WorldConfig(physics_hz=500, control_hz=100, solver_iterations=20) and 60 g hooks.
+The springs run inside PyBullet (pdControlPlugin) and the per-step Python is a few us. A
+free-air step costs ~25 us, a seated one ~35 us. The seat is one frictionless support point
+(robots/parts.py): with the former flat, frictional rim seat the seated clamp was statically
+indeterminate (the kinematic hand constraint locks the 5 non-axial DoF of the flange/part and
+the 8 seat contacts with friction resist the same DoF), so PGS always ran all 50 iterations
+(remaining residual 1e-3-1e-2, threshold 1e-6), the seated Fx, Fy, Mx, My were whatever split
+it stopped at, and a seated step cost ~3.5x a free-air one. With the point seat the seated
+solve converges in ~10 iterations (residual < 1e-7).
 
 Wrench sign convention (pivot.md 4.3): the wrench *exerted on the robot* (the sensor's parent
 side) by the hand and everything touching it: the environment's contact reaction plus the
@@ -91,6 +84,8 @@ from robots.transforms import Pose
 
 _PIVOT_IIR = (0.018299, 0.054897, 0.92681)  # pivot.md 4.5, as coded (first-order)
 _PD_FORCE_CAP = 1e9   # N: the plugin clamps its PD force; the springs are unclamped
+_RARM = list(hiro.RARM_INDICES)
+_ARMS = list(hiro.RARM_INDICES) + list(hiro.LARM_INDICES)
 
 
 @dataclass
@@ -180,6 +175,7 @@ class SnapWorld:
                                for n in hiro.JOINT_NAMES])
         self.q_lower, self.q_upper, vel = hiro.joint_limits()
         self.v_max = vel * c.joint_speed_scale
+        self._step_max = self.v_max * self.control_period_s   # largest joint step per period
         self.tray_pose_world = Pose(np.eye(3), hiro.FEMALE_FRAME_IN_WAIST)
         """Pose of the tray frame F in W (R = I)."""
         self.cid: int | None = None
@@ -236,6 +232,7 @@ class SnapWorld:
         self.tray = p.loadURDF(str(self.files.female_urdf), list(self.tray_pose_world.p),
                                [0, 0, 0, 1], useFixedBase=True, useMaximalCoordinates=True,
                                physicsClientId=cid)
+        self.seat = self._build_seat_support()
         # robot (visual only) and kinematic state
         self.q = np.asarray(c.q_init, dtype=float).copy()
         self._check_q(self.q, "q_init")
@@ -261,14 +258,18 @@ class SnapWorld:
             p.changeDynamics(self.hand, j, lateralFriction=mu, linearDamping=0.0,
                              angularDamping=0.0, jointDamping=0.0, physicsClientId=cid)
         p.changeDynamics(self.tray, -1, lateralFriction=mu, physicsClientId=cid)
+        if self.seat is not None:    # frictionless: it carries only the push (parts.py)
+            p.changeDynamics(self.seat, -1, lateralFriction=0.0, physicsClientId=cid)
         if c.contact_stiffness_N_per_m is not None:
             k = c.contact_stiffness_N_per_m
             d = 2.0 * c.contact_damping_ratio * math.sqrt(k)
             for j in range(-1, nj):
                 p.changeDynamics(self.hand, j, contactStiffness=k, contactDamping=d,
                                  physicsClientId=cid)
-            p.changeDynamics(self.tray, -1, contactStiffness=k, contactDamping=d,
-                             physicsClientId=cid)
+            for body in (self.tray, self.seat):
+                if body is not None:
+                    p.changeDynamics(body, -1, contactStiffness=k, contactDamping=d,
+                                     physicsClientId=cid)
         for j in range(nj):
             p.setJointMotorControl2(self.hand, j, p.VELOCITY_CONTROL, force=0, physicsClientId=cid)
         h = self.parts.hook
@@ -320,7 +321,8 @@ class SnapWorld:
         self._n_hooks = len(self.hook_joints)
         self._l5 = l5
         self.probe = GroundTruthProbe(self.parts, self.sites, self.hand, self.part_link,
-                                      self.hook_joints, self.tray, self.tray_pose_world, cid)
+                                      self.hook_joints, self.tray, self.tray_pose_world, cid,
+                                      seat=self.seat)
         self.sensor = WrenchPipeline(
             iir=_PIVOT_IIR if c.ft_filter == "pivot" else None,
             noise_force_N=c.ft_noise_force_N, noise_moment_Nm=c.ft_noise_moment_Nm,
@@ -338,6 +340,24 @@ class SnapWorld:
         self.steps = 0
         self._gt: AssemblyState | None = None
         self._recorder = None
+
+    def _build_seat_support(self) -> int | None:
+        """The template's seat support points (F frame) as vertex-up cubes on one static body
+        of their own (frictionless, see parts.py); None if the template has none."""
+        pts = self.parts.seat_support_points()
+        if not pts:
+            return None
+        cid, s = self.cid, self.parts.seat_pad_mm * 1e-3
+        # a cube standing on a vertex: box-box contact with the cover's face is one exact point
+        tip_down = p.getQuaternionFromEuler([math.pi / 4, math.atan(1 / math.sqrt(2)), 0.0])
+        h = s * math.sqrt(3) / 2           # centre to vertex
+        n = len(pts)
+        shape = p.createCollisionShapeArray(
+            [p.GEOM_BOX] * n, halfExtents=[[s / 2] * 3] * n,
+            collisionFramePositions=[[x, y, z - h] for x, y, z in pts],
+            collisionFrameOrientations=[list(tip_down)] * n, physicsClientId=cid)
+        return p.createMultiBody(0, shape, -1, list(self.tray_pose_world.p), [0, 0, 0, 1],
+                                 useMaximalCoordinates=True, physicsClientId=cid)
 
     def _install_pd_springs(self) -> bool:
         """Hand the explicit springs (-k q - c qdot) to PyBullet's built-in pdControlPlugin,
@@ -378,7 +398,7 @@ class SnapWorld:
         raise KeyError(link)
 
     def _check_q(self, q: np.ndarray, name: str) -> None:
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise ValueError(f"{name}: joint values must be finite, got {q}")
 
     def _pin_q(self, q15: np.ndarray) -> np.ndarray:
@@ -428,24 +448,26 @@ class SnapWorld:
     def _servo_target(self, q_target: Sequence[float] | None,
                       qd_target: Sequence[float] | None) -> np.ndarray:
         T = self.control_period_s
-        q_cmd = self.q.copy()
         if q_target is not None and qd_target is not None:
             raise ValueError("q_target_rad/qd_target_rad_s: give one of them, not both")
         if q_target is not None:
             q_cmd = self._expand(q_target, "q_target_rad")
         elif qd_target is not None:
             q_cmd = self.q + T * self._expand(qd_target, "qd_target_rad_s", base=np.zeros(15))
-        step = np.clip(q_cmd - self.q, -self.v_max * T, self.v_max * T)
-        return np.clip(self.q + step, self.q_lower, self.q_upper)
+        else:
+            q_cmd = self.q
+        # np.clip(x, lo, hi) is minimum(maximum(x, lo), hi), at a fraction of the call cost
+        step = np.minimum(np.maximum(q_cmd - self.q, -self._step_max), self._step_max)
+        return np.minimum(np.maximum(self.q + step, self.q_lower), self.q_upper)
 
     def _expand(self, v: Sequence[float], name: str, base: np.ndarray | None = None) -> np.ndarray:
         a = np.asarray(v, dtype=float).ravel()
         self._check_q(a, name)
         out = (self.q if base is None else base).copy()
         if a.size == 6:
-            out[list(hiro.RARM_INDICES)] = a
+            out[_RARM] = a
         elif a.size == 12:
-            out[list(hiro.RARM_INDICES) + list(hiro.LARM_INDICES)] = a
+            out[_ARMS] = a
         elif a.size == 15:
             out[:] = a
         else:
@@ -458,73 +480,92 @@ class SnapWorld:
         sensor wrench (pivot sign, sensor frame) over the period: the sensor's own averaging
         over the control period (a 200 Hz sample of a 1 kHz stream without aliasing)."""
         cid, hand = self.cid, self.hand
-        k_w, c_w = self.k_wrist, self.c_wrist
-        nw = len(k_w)
-        k_h = self.k_hook
-        floor = 1e-5 * k_h * (1e-3 if self.parts.hook.joint == "slide" else 1e-2)
-        nh = self._n_hooks
-        hooks = self.hook_joints
-        zeros = [0.0] * nh
-        ones = [1.0] * nh
-        maxf = self.config.constraint_max_force_N
-        explicit, c_h = self._explicit, self.c_hook
+        n = self.n_sub
         # forward kinematics once per control period; the 1 kHz poses in between are
         # interpolated (position linear, quaternion nlerp). Joint motion is linear within the
         # period, so the error is ~r dtheta^2 / 8: 3e-9 m at 0.05 rad/s, 3e-5 m at full speed.
+        # Plain floats: on 5 x 7 numbers numpy's call overhead costs more than the arithmetic
+        # (same operations in the same order as the numpy version, same bits).
         a = self._l5
-        moving = not np.array_equal(q0, q1)
-        b = self._fk_l5(q1) if moving else a
+        moving = bool((q0 != q1).any())
         if moving:
-            qa, qb = np.asarray(a.quat()), np.asarray(b.quat())
-            if qa @ qb < 0:
-                qb = -qb
-            s = np.arange(1, self.n_sub + 1)[:, None] / self.n_sub
-            quats = qa + (qb - qa) * s
-            quats /= np.sqrt(np.sum(quats * quats, axis=1))[:, None]
-            pivots = (a.p + (b.p - a.p) * s).tolist()
-            quats = quats.tolist()
+            b = self._fk_l5(q1)
+            qa, qb = a.quat(), b.quat()
+            if qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3] < 0:
+                qb = (-qb[0], -qb[1], -qb[2], -qb[3])
+            dq = [y - x for x, y in zip(qa, qb, strict=True)]
+            pa, pb_ = a.p.tolist(), b.p.tolist()
+            dp = [y - x for x, y in zip(pa, pb_, strict=True)]
+            pivots, quats = [], []
+            for k in range(1, n + 1):
+                t = k / n
+                qk = [x + d * t for x, d in zip(qa, dq, strict=True)]
+                norm = math.sqrt(qk[0] * qk[0] + qk[1] * qk[1] + qk[2] * qk[2] + qk[3] * qk[3])
+                quats.append([v / norm for v in qk])
+                pivots.append([x + d * t for x, d in zip(pa, dp, strict=True)])
         else:
-            pivots = [a.p.tolist()] * self.n_sub
-            quats = [list(a.quat())] * self.n_sub
-        spring = self._spring_joints
+            b = a
+            pivots = [a.p.tolist()] * n
+            quats = [list(a.quat())] * n
         sensor = self.sensor_joint
         con = self.con
+        maxf = self.config.constraint_max_force_N
         raw = []
         if self._pd_springs:    # springs applied by the plugin inside stepSimulation
-            held = not moving and self._con_pose == (pivots[0], quats[0])
-            for i in range(self.n_sub):
-                if not held:    # an unchanged constraint pose need not be sent again
-                    p.changeConstraint(con, jointChildPivot=pivots[i],
-                                       jointChildFrameOrientation=quats[i], maxForce=maxf,
-                                       physicsClientId=cid)
+            step, joint_state, change = p.stepSimulation, p.getJointState, p.changeConstraint
+            if not moving and self._con_pose == (pivots[0], quats[0]):
+                for _ in range(n):    # an unchanged constraint pose need not be sent again
+                    step(physicsClientId=cid)
+                    raw.append(joint_state(hand, sensor, physicsClientId=cid)[2])
+            else:
+                for piv, qu in zip(pivots, quats, strict=True):
+                    change(con, jointChildPivot=piv, jointChildFrameOrientation=qu, maxForce=maxf,
+                           physicsClientId=cid)
+                    step(physicsClientId=cid)
+                    raw.append(joint_state(hand, sensor, physicsClientId=cid)[2])
+            self._con_pose = (pivots[-1], quats[-1])
+        else:
+            for i in range(n):
+                p.changeConstraint(con, jointChildPivot=pivots[i],
+                                   jointChildFrameOrientation=quats[i], maxForce=maxf,
+                                   physicsClientId=cid)
+                self._python_springs()
                 p.stepSimulation(physicsClientId=cid)
                 raw.append(p.getJointState(hand, sensor, physicsClientId=cid)[2])
-            self._con_pose = (pivots[-1], quats[-1])
-        for i in range(0 if self._pd_springs else self.n_sub):
-            p.changeConstraint(con, jointChildPivot=pivots[i], jointChildFrameOrientation=quats[i],
-                               maxForce=maxf, physicsClientId=cid)
-            st = p.getJointStates(hand, spring, physicsClientId=cid)
-            fw = [-kw * s[0] - cw * s[1] for kw, cw, s in zip(k_w, c_w, st[:nw], strict=True)]
-            if explicit:   # wrist and hook springs as joint forces, one call
-                p.setJointMotorControlArray(
-                    hand, spring, p.TORQUE_CONTROL,
-                    forces=fw + [-k_h * s[0] - c_h * s[1] for s in st[nw:]], physicsClientId=cid)
-            else:
-                p.setJointMotorControlArray(hand, self.wrist_joints, p.TORQUE_CONTROL,
-                                            forces=fw, physicsClientId=cid)
-                p.setJointMotorControlArray(hand, hooks, p.POSITION_CONTROL,
-                                            targetPositions=zeros,
-                                            forces=[k_h * abs(s[0]) + floor for s in st[nw:]],
-                                            positionGains=ones, velocityGains=zeros,
-                                            physicsClientId=cid)
-            p.stepSimulation(physicsClientId=cid)
-            raw.append(p.getJointState(hand, sensor, physicsClientId=cid)[2])
         self._l5 = b
         fl = p.getLinkState(hand, self.flange_link, computeForwardKinematics=1,
                             physicsClientId=cid)
         self._sensor = Pose.from_pos_quat(fl[4], fl[5])
         self._raw_rows = raw
-        return self._to_sensor(np.mean(raw, axis=0))
+        # mean over the period: numpy's axis-0 mean adds the rows in order, then divides
+        total = list(raw[0])
+        for row in raw[1:]:
+            total = [x + y for x, y in zip(total, row, strict=True)]
+        return self._to_sensor(np.array([v / n for v in total]))
+
+    def _python_springs(self) -> None:
+        """Wrist and hook springs from Python, for one physics step (when the pdControlPlugin is
+        unavailable, or the hooks are force-limited position motors)."""
+        cid, hand = self.cid, self.hand
+        k_w, c_w = self.k_wrist, self.c_wrist
+        nw = len(k_w)
+        k_h, c_h = self.k_hook, self.c_hook
+        st = p.getJointStates(hand, self._spring_joints, physicsClientId=cid)
+        fw = [-kw * s[0] - cw * s[1] for kw, cw, s in zip(k_w, c_w, st[:nw], strict=True)]
+        if self._explicit:   # wrist and hook springs as joint forces, one call
+            p.setJointMotorControlArray(
+                hand, self._spring_joints, p.TORQUE_CONTROL,
+                forces=fw + [-k_h * s[0] - c_h * s[1] for s in st[nw:]], physicsClientId=cid)
+            return
+        nh = self._n_hooks
+        floor = 1e-5 * k_h * (1e-3 if self.parts.hook.joint == "slide" else 1e-2)
+        p.setJointMotorControlArray(hand, self.wrist_joints, p.TORQUE_CONTROL, forces=fw,
+                                    physicsClientId=cid)
+        p.setJointMotorControlArray(hand, self.hook_joints, p.POSITION_CONTROL,
+                                    targetPositions=[0.0] * nh,
+                                    forces=[k_h * abs(s[0]) + floor for s in st[nw:]],
+                                    positionGains=[1.0] * nh, velocityGains=[0.0] * nh,
+                                    physicsClientId=cid)
 
     def _to_sensor(self, w_m: np.ndarray) -> np.ndarray:
         """PyBullet reports the reaction about the part's CoM, in M axes, with the opposite sign
@@ -557,7 +598,7 @@ class SnapWorld:
         q0 = self.q
         raw = self._advance(q0, q1)
         self.q = q1
-        if not np.all(np.isfinite(raw)):
+        if not np.isfinite(raw).all():
             raise FloatingPointError(f"simulation diverged at t = {self.time_s:.3f} s")
         self.sensor.update(raw, self._sensor.R)
         self.time_s += self.control_period_s
