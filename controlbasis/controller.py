@@ -191,6 +191,8 @@ class Controller:
         self._select = self._columns is not None or self._masked  # J needs column work
         self._damping2 = self.damping**2
         self._damping_eye: dict[int, np.ndarray] = {}
+        # damping^2 I for this potential's error rows (J J^T is that size)
+        self._damping_eye_m = self._damping_eye_for(potential.dimension)
         # joint-space potentials' Jacobian is the shared identity: J^T x is then x itself
         self._identity = identity(effector.size)
         self.tol_value, self.tol_rate = float(tol_value), float(tol_rate)
@@ -277,7 +279,7 @@ class Controller:
             # for every pose controller every cycle
             JJt = J.dot(J.T)
             # lower, overwriting both operands (temporaries of this call)
-            _, y, info = _dposv((JJt + self._damping_eye_for(JJt.shape[0])).T, neg_step, 1, 1, 1)
+            _, y, info = _dposv((JJt + self._damping_eye_m).T, neg_step, 1, 1, 1)
             if info == 0:
                 dq, gram = y.dot(J), (J, JJt)
             else:

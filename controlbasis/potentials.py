@@ -255,9 +255,7 @@ class PosePotential(Potential):
             R_ref_T, p_ref = reference.rotation.T, reference.translation
         R = measurement.rotation
         R_err = R_ref_T.dot(R)  # SE3.rotation returns a copy; .T is free
-        e = np.empty(6)
-        e[:3] = measurement.translation - p_ref
-        e[3:] = pin.log3(R_err)
+        e = np.concatenate((measurement.translation - p_ref, pin.log3(R_err)))
         g = e if self._unit_stiffness else self._stiffness * e
         # J = blockdiag(I, Jlog3(R_err) R^T) J_LWA: one 6x6 product, its identity block fixed
         M = self._jacobian_map

@@ -41,16 +41,16 @@ def as_rotation(value: ArrayLike, field: str, copy: bool = True) -> np.ndarray:
 
 
 def is_rotation(m: list[list[float]], tol: float) -> bool:
-    """|R^T R - I| <= tol entrywise and det R > 0, in plain Python: for a 3x3 that is cheaper
-    than numpy's per-call overhead, and every pose reference set goes through here."""
+    """Whether m is a rotation matrix within `tol` entrywise: its first two columns are unit
+    and orthogonal, and the third is their cross product (so R^T R = I and det R = +1). In
+    plain Python: for a 3x3 that is cheaper than numpy's per-call overhead, and every pose
+    reference set goes through here. NaN fails every comparison."""
     (a, b, c), (d, e, f), (g, h, i) = m
     return (
         abs(a * a + d * d + g * g - 1.0) <= tol
         and abs(b * b + e * e + h * h - 1.0) <= tol
-        and abs(c * c + f * f + i * i - 1.0) <= tol
         and abs(a * b + d * e + g * h) <= tol
-        and abs(a * c + d * f + g * i) <= tol
-        and abs(b * c + e * f + h * i) <= tol
-        and a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0
+        and abs(d * h - g * e - c) <= tol
+        and abs(g * b - a * h - f) <= tol
+        and abs(a * e - d * b - i) <= tol
     )
-
