@@ -4,9 +4,12 @@ A fixed grid of single-component deviations (seed 4; the bundled diagnoser was f
 sweeps of other seeds), each run once by the nominal strategy and once with in-loop recovery
 (``snapsense run --recover``: the automaton's Recover state, at most 2 retries, one continuous
 run). Keys: ``success_nominal`` and ``success_recover`` (rates over the grid, simulator ground
-truth), ``mean_attempts`` (with recovery), ``extra_s_per_recovery`` (mean simulated seconds the
-recovering run took beyond the nominal run, over the trials recovery turned into successes;
-null if none), ``diagnose_ms`` (mean wall ms of one diagnosis of an in-memory attempt log),
+truth), ``mean_attempts`` (with recovery), ``extra_s_per_recovery`` (mean simulated seconds
+spent before the successful attempt — the failed attempts and their back-offs, trial.json
+``recovery.t_last_attempt_s``, as the sweep manifest's ``extra_s`` — over the trials recovery
+turned into successes; null if none; ``extra_s_vs_nominal_run``: the same trials' run length
+minus the nominal, failed, run's), ``diagnose_ms`` (mean wall ms of one diagnosis of an
+in-memory attempt log),
 plus the safety figures ``success_turned_failure``, ``max_retries_used`` and
 ``max_retry_force_N`` (largest |F| of any retry or back-off sample; the wrench limit is
 ``wrench_limit_N``), ``grid``, ``per_trial`` and ``wall_s``.
@@ -53,7 +56,8 @@ def main(argv: list[str] | None = None) -> int:
         rows.append({
             "dx": dx, "dy": dy, "dyaw": dyaw, "nominal": nominal.outcome,
             "nominal_end": nominal.end_reason, "recover": res.outcome,
-            "attempts": log["n_attempts"], "extra_s": res.duration_s - nominal.duration_s,
+            "attempts": log["n_attempts"], "extra_s": log["t_last_attempt_s"],
+            "extra_s_vs_nominal_run": round(res.duration_s - nominal.duration_s, 3),
             "end_reason": res.end_reason, "stop_reason": log["stop_reason"],
             "diagnoses": [{"type": a["diagnosis"]["type"], "sign": a["diagnosis"]["sign"],
                            "magnitude": a["diagnosis"]["magnitude"],
@@ -74,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         "extra_s_per_recovery": (round(sum(r["extra_s"] for r in recovered) / len(recovered), 3)
                                  if recovered else None),
         "diagnose_ms": round(sum(diag) / len(diag), 1) if diag else None,
+        "extra_s_vs_nominal_run": (round(sum(r["extra_s_vs_nominal_run"] for r in recovered)
+                                         / len(recovered), 3) if recovered else None),
         "success_turned_failure": sum(r["nominal"] == "success" and r["recover"] != "success"
                                       for r in rows),
         "max_retries_used": max(r["attempts"] for r in rows) - 1,

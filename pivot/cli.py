@@ -111,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
                      metavar="STATE", help="with --online: abort the trial as soon as the "
                      "verifier says STATE (Rotation, Snap, Mating or any) failed (with "
                      "--recover: enter Recover instead)")
+    run.add_argument("--online-max-belief", type=_finite("--online-max-belief"), default=None,
+                     metavar="B", help="with --online-abort: only when the failing state's "
+                     "HLB belief is at most B (default: any failing verdict)")
     try:
         from pivot.sweep import add_sweep_arguments
 
@@ -265,7 +268,7 @@ def run_command(args: argparse.Namespace) -> int:
         hook = OnlineHook(stream=None if args.json else sys.stdout)
         if args.online_abort:
             state = None if args.online_abort == "any" else args.online_abort
-            guards.append(Guard(VerifierSaysFailed(hook, state),
+            guards.append(Guard(VerifierSaysFailed(hook, state, args.online_max_belief),
                                 f"online verifier: {args.online_abort} failed",
                                 target="Recover" if recovery is not None else "Abort"))
     result = run_trial(config, observers=[hook] if hook else (), guards=guards,

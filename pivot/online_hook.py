@@ -35,8 +35,11 @@ VERDICT_COLUMNS = ("t", "code", "state", "level", "B_Rotation", "B_Snap", "B_Mat
 """``R_Verdict.dat`` columns: time [s]; code 1 = success so far, 0 = failing, -1 = sample
 rejected by the verifier; state index (0 Approach, 1 Rotation, 2 Snap, 3 Mating: the failing
 state when failing, else the automaton state); SVL level of the completed states; the latest
-HLB belief of each state (nan before the state has a filter sample)."""
+HLB belief of each state (nan before the state has a filter sample). With in-loop recovery
+(``--recover``) there is no row while the automaton is in ``Recover``, and the verifier restarts
+at each retry's Approach (times stay on the run's clock)."""
 _CODES = {"success_so_far": 1, "success": 1, "failing": 0, "failure": 0}
+RECOVER_STATE = "Recover"
 
 
 @dataclass
@@ -61,20 +64,36 @@ class OnlineHook:
     changes: list[VerdictChange] = field(default_factory=list, init=False)
     rejected: list[str] = field(default_factory=list, init=False)
     final: dict | None = field(default=None, init=False)
+    attempt: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         if self.model is None:
             from rcbht.prcbht import load_bundled
 
             self.model = load_bundled()
+        self._recovering = False
+        self.restart(0.0)
+        self.attempt = 0
+
+    def restart(self, t0_s: float) -> None:
+        """A fresh verifier for an attempt starting at ``t0_s`` (a retry after ``Recover``)."""
         # gaps cannot come from the loop (one call per period); flag rather than stop
-        self.verifier = OnlineVerifier(self.model, period_s=self.period_s, on_gap="flag")
+        self.verifier = OnlineVerifier(self.model, period_s=self.period_s, on_gap="flag",
+                                       t0_s=float(f"{t0_s:g}"))
+        self.final = None
+        self.attempt += 1
 
     @property
     def verdict(self) -> OnlineVerdict:
         return self.verifier.verdict
 
     def __call__(self, signals: Signals, state_name: str) -> None:
+        if state_name == RECOVER_STATE:  # backing off: not part of any attempt's verdict
+            self._recovering = True
+            return
+        if self._recovering:
+            self._recovering = False
+            self.restart(signals.t)
         t = float(f"{signals.t:g}")  # as the log prints it
         wrench = [float(f"{v:g}") for v in np.asarray(signals.wrench_W, float)]
         try:
@@ -127,18 +146,26 @@ def _state_index(name: str) -> int:
 @dataclass(frozen=True, repr=False)
 class VerifierSaysFailed(Predicate):
     """True once the online verifier's running verdict says ``state`` failed (any state when
-    ``state`` is None). It sees the verdict of the previous control cycle (observers run after
-    the transitions)."""
+    ``state`` is None), and, with ``max_belief``, the failing state's latest HLB belief is at
+    most that ("failing with enough belief"). It sees the verdict of the previous control cycle
+    (observers run after the transitions)."""
 
     hook: OnlineHook
     state: str | None = "Snap"
+    max_belief: float | None = None
 
     def __call__(self, s: Signals) -> bool:
         v = self.hook.verdict
-        return v.failing and (self.state is None or v.state == self.state)
+        if not (v.failing and (self.state is None or v.state == self.state)):
+            return False
+        if self.max_belief is None:
+            return True
+        b = self.hook.verifier.hlb_belief.get(v.state)
+        return b is not None and b <= self.max_belief
 
     def describe(self) -> str:
-        return f"verifier says {self.state or 'a state'} failed"
+        tail = "" if self.max_belief is None else f" (belief <= {self.max_belief:g})"
+        return f"verifier says {self.state or 'a state'} failed{tail}"
 
 
 def plot_verdict(folder: str | os.PathLike, out_png: str | os.PathLike,

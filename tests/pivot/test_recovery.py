@@ -235,3 +235,23 @@ def test_sweep_manifest_and_report_compare_with_recovery(tmp_path, capsys):
     assert out["recover"]["n_in_box"] == sum(float(r["dx_m"]) >= 0 for r in a_rows)
     assert main(["report", str(nominal), "--box", "0", "1", "0", "1", "0", "1"]) == 2
     assert "--box needs --compare" in capsys.readouterr().err
+
+
+def test_online_hook_restarts_its_verifier_on_a_retry():
+    """With --online and --recover: no verdict rows while in Recover, a fresh verifier at the
+    retry's Approach (no sample rejected for 'going back'), times on the run's clock."""
+    from pivot.online_hook import OnlineHook
+
+    hook = OnlineHook()
+    rng = np.random.default_rng(0)
+    plan = [("Approach", 0.0, 1.0), ("Rotation", 1.0, 2.0), ("Recover", 2.0, 2.5),
+            ("Approach", 2.5, 3.5)]
+    for state, t0, t1 in plan:
+        for k in range(int(round((t1 - t0) / 0.005))):
+            t = round(t0 + k * 0.005, 9)
+            w = rng.normal(size=6)
+            hook(Signals(t=t, t_state=t - t0, wrench_S=w, wrench_W=w, q=np.zeros(6)), state)
+    assert hook.rejected == [] and hook.attempt == 1
+    times = [r[0] for r in hook.rows]
+    assert not any(2.0 <= t < 2.5 for t in times) and times[-1] == pytest.approx(3.495)
+    assert hook.verifier.state_times_s[0] == 2.5
