@@ -24,7 +24,7 @@ def plot_signatures(path: Path, runs: dict[str, dict[str, np.ndarray]]) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from robots.pictures import _atomic
+    from robots.urdf_xml import write_atomic
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
                                  gridspec_kw={"height_ratios": [3, 1]})
     for name, log in runs.items():
@@ -38,7 +38,7 @@ def plot_signatures(path: Path, runs: dict[str, dict[str, np.ndarray]]) -> Path:
     a2.grid(alpha=0.3)
     fig.suptitle("Straight insertion of the 4-snap cover (200 Hz sensor samples)")
     fig.tight_layout()
-    out = _atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    out = write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
     return out
 

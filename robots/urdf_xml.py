@@ -174,15 +174,24 @@ def robot_xml(name: str, links: list[Link], joints: list[Joint], header: str = "
     return "\n".join(out) + "\n"
 
 
+def usual_file_mode() -> int:
+    """The mode ``open()`` gives a new file: 0o666 less the umask (mkstemp makes 0600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def write_atomic(path: str | os.PathLike, write: Callable[[str], object]) -> Path:
     """Have ``write(tmp)`` fill a temporary file beside ``path`` (same suffix, so writers that
-    pick a format by it still work), then rename it to ``path``: nothing half-written."""
+    pick a format by it still work), then rename it to ``path``: nothing half-written. The
+    file gets the usual mode (`usual_file_mode`), not mkstemp's 0600."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, usual_file_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import stat
 
 import pybullet as p
 import pytest
@@ -53,6 +55,10 @@ def test_generation_is_deterministic_and_loads(tmp_path):
     t = CoverTrayParams()
     assert male_urdf_text(t) == male_urdf_text(dataclasses.replace(t))
     files = write_part_urdfs(tmp_path, t)
+    mask = os.umask(0)
+    os.umask(mask)
+    for f in (files.male_urdf, files.female_urdf):     # the usual mode, not mkstemp's 0600
+        assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask
     cid = p.connect(p.DIRECT)
     try:
         hand = p.loadURDF(str(files.male_urdf), physicsClientId=cid)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+import os
+import stat
 
 import numpy as np
 import pybullet as p
@@ -146,6 +148,16 @@ def test_pictures(world, tmp_path):
     gif = world.stop_recording()
     frames = imageio.mimread(gif)
     assert len(frames) >= 4                                    # 0.1 s at 40 fps
+    mask = os.umask(0)
+    os.umask(mask)
+    for f in (png, gif):                                       # the usual mode, not 0600
+        assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask
+
+
+def test_signature_plot(nominal, tmp_path):
+    from robots.demo import plot_signatures
+    out = plot_signatures(tmp_path / "sig.png", {"nominal": nominal})
+    assert out.stat().st_size > 1000
 
 
 @pytest.mark.slow
