@@ -23,6 +23,7 @@ import math
 import operator
 from dataclasses import dataclass
 from enum import StrEnum
+from functools import cache
 
 import numpy as np
 import qpsolvers
@@ -155,6 +156,10 @@ class QPResolver:
         # the QP's P is built in place in one buffer every cycle; `_P_diag` views its diagonal
         self._P = np.zeros((n, n))
         self._P_diag = self._P.ravel()[:: n + 1]
+        # so are c and the bounds: a persistent daqp workspace then reads them where they are
+        self._c = np.zeros(n)
+        self._lo = np.zeros(n)
+        self._hi = np.zeros(n)
         self._daqp_model = None
         self._daqp_data = None  # the arrays daqp's workspace was last given (kept alive)
         self._identity = identity(n)
@@ -186,10 +191,12 @@ class QPResolver:
 
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
         """Velocity bounds (lower, upper), rad/s, for the next step from `q`; and a note."""
-        return self._bounds(q, self._neg_vmax, self.effector.velocity_limit)[:3]
+        lo, hi = np.empty(self._n), np.empty(self._n)
+        return self._bounds(q, self._neg_vmax, self.effector.velocity_limit, lo, hi)[:3]
 
-    def _bounds(self, q, neg_vmax, vmax):
-        """(lo, hi, note, lo.tolist(), hi.tolist()) (the lists serve the Python-side tests)."""
+    def _bounds(self, q, neg_vmax, vmax, lo, hi):
+        """(lo, hi, note, lo.tolist(), hi.tolist()), written into the arrays lo, hi (the
+        lists serve the Python-side tests)."""
         eff = self.effector
         if eff._q_full:
             pos = q
@@ -198,8 +205,8 @@ class QPResolver:
             pos = q[sl] if sl is not None else eff.positions(q)
         pos_dt = pos * self._inv_dt_vec
         # position limits over the next step, then the speed limits
-        lo = self._lower_dt - pos_dt
-        hi = self._upper_dt - pos_dt
+        np.subtract(self._lower_dt, pos_dt, out=lo)
+        np.subtract(self._upper_dt, pos_dt, out=hi)
         np.maximum(lo, neg_vmax, out=lo)
         np.minimum(hi, vmax, out=hi)
         note = ""
@@ -237,7 +244,9 @@ class QPResolver:
             reason = "command is not a finite vector"
             return self._fail(q, command, StepStatus.INVALID_COMMAND, reason)
         # bounds clamped to +-_BIG (solvers want finite numbers; nothing moves at 1e20 rad/s)
-        lo, hi, note, lo_l, hi_l = self._bounds(q, self._neg_vmax_s, self._vmax_s)
+        lo, hi, note, lo_l, hi_l = self._bounds(
+            q, self._neg_vmax_s, self._vmax_s, self._lo, self._hi
+        )
         feasible = all(map(operator.ge, dq_l, lo_l)) and all(map(operator.le, dq_l, hi_l))
         if self.skip_feasible and feasible:
             return self._ok(q, command, dq_cmd.copy(), note, solved=False)
@@ -319,7 +328,7 @@ class QPResolver:
         w_last = w + self.regularization
         diag += w_last
         w_dq += w_last
-        c = dq_cmd * -w_dq
+        c = np.multiply(dq_cmd, -w_dq, out=self._c)
         if r is not None:
             c -= r
         if empty:
@@ -335,11 +344,19 @@ class QPResolver:
             # one persistent daqp workspace, its data updated every cycle; sense 0: every
             # bound is a plain inequality (daqp leaves the array unchanged)
             model = self._daqp_model
+            data = self._daqp_data
             if model is None:
                 import daqp
 
                 model = daqp.Model()
                 model.setup(P, c, self._daqp_A, hi_s, lo_s, self._daqp_sense)
+            elif (
+                data[0] is P and data[1] is c and data[2] is hi_s and data[3] is lo_s
+                and _daqp_reads_in_place()
+            ):
+                # the workspace points at these very arrays, rewritten in place: a new H
+                # refreshes its whole LDP form from them (f and the bounds included)
+                model.update(H=P)
             else:
                 model.update(H=P, f=c, bupper=hi_s, blower=lo_s)
             self._daqp_data = (P, c, hi_s, lo_s)
@@ -412,6 +429,26 @@ class QPResolver:
         if not all_finite(q_arr):  # never hand NaN back: hold the last finite configuration
             q_arr = self._last_q.copy() if self._last_q is not None else np.nan_to_num(q_arr)
         return StepResult(False, status, reason, np.zeros(n), np.zeros(n), q_arr, command, False)
+
+
+@cache
+def _daqp_reads_in_place() -> bool:
+    """Whether a daqp `Model` reads f and the bounds from the very arrays it was given (so
+    that `update(H=...)` after rewriting them in place refreshes everything): probed once on
+    a 2-variable QP, so that a daqp that copies its inputs falls back to full updates."""
+    import daqp
+
+    H, f = np.eye(2), np.zeros(2)
+    lo, hi = np.full(2, -1.0), np.full(2, 1.0)
+    model = daqp.Model()
+    model.setup(H, f, np.zeros((0, 2)), hi, lo, np.zeros(2, dtype=np.int32))
+    model.solve()
+    # min 1/2 |x|^2 + f.x on the box: x = clip(-f) = (0.25, -1) once f and hi change
+    f[:] = (-0.5, 3.0)
+    hi[0] = 0.25
+    model.update(H=H)
+    x, _, flag, _ = model.solve()
+    return flag >= 1 and bool(np.allclose(x, [0.25, -1.0], atol=1e-12))
 
 
 def _within(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:

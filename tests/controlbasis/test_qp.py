@@ -95,3 +95,30 @@ def test_one_shot_qpsolvers_path_matches_the_persistent_one(panda, solver):
     b = QPResolver(eff, solver=solver, persistent=False).step(compound, q)
     assert a.ok and b.ok and a.solved and b.solved
     assert np.allclose(a.dq, b.dq, atol=1e-9)
+
+
+@pytest.mark.skipif("daqp" not in qpsolvers.available_solvers, reason="daqp not installed")
+def test_persistent_daqp_reads_data_rewritten_in_place(panda):
+    """The resolver rewrites P, c and the bounds in place and then hands daqp only the new H:
+    every solve must still see the current c and bounds (checked against one-shot daqp)."""
+    import daqp
+
+    eff = panda.effector
+    n = eff.size
+    qp = QPResolver(eff, solver="daqp")
+    rng = np.random.default_rng(2)
+    active = 0
+    for _ in range(200):
+        A = rng.normal(size=(n + 2, n))
+        np.dot(A.T, A, out=qp._P)
+        qp._P_diag += 1e-3
+        qp._c[:] = rng.normal(size=n) * 5
+        qp._lo[:] = -rng.uniform(0.1, 2.0, n)
+        qp._hi[:] = rng.uniform(0.1, 2.0, n)
+        P, c, lo, hi = (a.copy() for a in (qp._P, qp._c, qp._lo, qp._hi))
+        x, status = qp._solve_qp(qp._P, qp._c, qp._lo, qp._hi)
+        ref, _, flag, _ = daqp.solve(P, c, np.zeros((0, n)), hi, lo, np.zeros(n, dtype=np.intc))
+        assert status == "solved" and flag >= 1
+        assert np.allclose(x, ref, atol=1e-9)
+        active += int(np.any(np.isclose(x, lo) | np.isclose(x, hi)))
+    assert active > 50  # the bounds mattered
