@@ -16,6 +16,7 @@ STATE_COLOURS = {
     "Snap": "#a9d3f2",
     "Mating": "#b9e4b4",
     "Abort": "#f2a3a3",
+    "Recover": "#dcc6ef",
 }
 AXES = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 

@@ -305,11 +305,17 @@ class InLoopRecovery:
             })
         n = len(self.attempts)
         last = self.attempts[-1] if self.attempts else None
+        if last is not None and last.decision == "abort":
+            stop = self.stop_reason
+        elif automaton is not None and automaton.aborted:
+            stop = f"aborted by a guard (no recovery from it): {automaton.abort_reason}"
+        elif last is None or last.failure is None:
+            stop = "no failure sensed"
+        else:
+            stop = self.stop_reason
         return {
             "format": "snapsense-recovery/2", "policy": self.policy.to_json(),
-            "n_attempts": n, "n_retries": max(0, n - 1),
-            "stop_reason": self.stop_reason if (last and last.decision == "abort") else (
-                "no failure sensed" if last and last.failure is None else self.stop_reason),
+            "n_attempts": n, "n_retries": max(0, n - 1), "stop_reason": stop,
             "t_last_attempt_s": last.t_start_s if last else None,
             "attempts": rows,
             "r_state_note": "R_State.dat lists the last attempt's Approach, Rotation, Snap, "

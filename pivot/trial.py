@@ -456,8 +456,11 @@ def run_trial(
 
         def extras(folder: Path) -> None:
             if config.plot:
+                # with retries: every attempt's states and the Recover back-offs
+                shown = logged if recovery is None else [
+                    (n, t0) for n, t0 in history if n in PIVOT_STATES or n == "Recover"]
                 plot_wrench_states(
-                    folder / "wrench_states.png", result.time_s, result.wrench_W, logged,
+                    folder / "wrench_states.png", result.time_s, result.wrench_W, shown,
                     title=f"Pivot Approach, seed {config.seed}, {outcome}",
                 )
             if gif_tmp is not None and gif_tmp.exists():

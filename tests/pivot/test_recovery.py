@@ -179,6 +179,7 @@ def test_low_confidence_aborts_and_a_wrong_retry_stops_at_the_wrench_limit(tmp_p
     limit = res.profile.wrench_limit_N
     assert res.recovery["n_attempts"] == 2
     assert res.abort_reason == f"wrench above the {limit:g} N limit"
+    assert res.recovery["stop_reason"].startswith("aborted by a guard")
     start = int(round(res.recovery["attempts"][1]["t_start_s"] / 0.005))
     f = np.linalg.norm(res.wrench_S[start:, :3], axis=1)
     assert (f[:-1] <= limit).all() and f[-1] > limit  # aborted on the first sample above
