@@ -318,6 +318,7 @@ class SnapWorld:
         mount = Pose.from_xyz_rpy(*self.mount.part_in_sensor)
         com_m = np.asarray(p.getDynamicsInfo(self.hand, self.part_link, physicsClientId=cid)[3])
         self._R_sm, self._p_sm = mount.R, mount.apply(com_m)
+        self._p_sm_floats = self._p_sm.tolist()
         self._n_hooks = len(self.hook_joints)
         self._l5 = l5
         self.probe = GroundTruthProbe(self.parts, self.sites, self.hand, self.part_link,
@@ -541,7 +542,7 @@ class SnapWorld:
         total = list(raw[0])
         for row in raw[1:]:
             total = [x + y for x, y in zip(total, row, strict=True)]
-        return self._to_sensor(np.array([v / n for v in total]))
+        return self._mean_to_sensor([v / n for v in total])
 
     def _python_springs(self) -> None:
         """Wrist and hook springs from Python, for one physics step (when the pdControlPlugin is
@@ -566,6 +567,17 @@ class SnapWorld:
                                     forces=[k_h * abs(s[0]) + floor for s in st[nw:]],
                                     positionGains=[1.0] * nh, velocityGains=[0.0] * nh,
                                     physicsClientId=cid)
+
+    def _mean_to_sensor(self, w_m: list[float]) -> np.ndarray:
+        """`_to_sensor` of one wrench given as 6 floats: the same operations (numpy for the
+        rotations, so the same bits), without the array bookkeeping of the batched version."""
+        RT = self._R_sm.T
+        w = np.array(w_m)
+        f0, f1, f2 = (-(w[:3] @ RT)).tolist()
+        m0, m1, m2 = (w[3:] @ RT).tolist()
+        p0, p1, p2 = self._p_sm_floats
+        return np.array([f0, f1, f2, (p1 * f2 - p2 * f1) - m0, (p2 * f0 - p0 * f2) - m1,
+                         (p0 * f1 - p1 * f0) - m2])
 
     def _to_sensor(self, w_m: np.ndarray) -> np.ndarray:
         """PyBullet reports the reaction about the part's CoM, in M axes, with the opposite sign
