@@ -48,11 +48,18 @@ class Compound:
             raise ValueError(
                 f"name: controller names must be unique in a compound, repeated {sorted(dup)}"
             )
-        self.subordinate, self.dominant, self.mode = subordinate, dominant, mode
+        self.subordinate, self.dominant = subordinate, dominant
+        self._mode: Mode = mode
+        self._task = mode == "task"
         self.effector = dominant.effector
         self.model = self.effector.model
         self.name = f"({subordinate.name} < {dominant.name})"
         self._identity = identity(self.effector.size)  # joint-space rows: A dq is dq
+
+    @property
+    def mode(self) -> Mode:
+        """The projection mode, "gradient" or "task" (fixed: build a new compound to change it)."""
+        return self._mode
 
     @property
     def members(self) -> list[Controller]:
@@ -62,7 +69,7 @@ class Compound:
     def evaluate(self, dt: float = 0.005) -> ControlCommand:
         dom = self.dominant.evaluate(dt)
         sub = self.subordinate.evaluate(dt)
-        if self.mode == "task":
+        if self._task:
             projected = dom.project_nullspace(sub.dq)
         else:  # N = I - U^T U with U orthonormal rows, applied without forming N
             U = dom.update_rows
@@ -70,7 +77,9 @@ class Compound:
         dq = dom.dq + projected  # finite: members never emit NaN
         eye = self._identity
         # joint-space rows keep dq itself (nothing downstream writes into level targets)
-        levels = dom.levels + [(A, dq if A is eye else A.dot(dq)) for A, _ in sub.levels]
+        levels = dom.levels.copy()
+        for A, _ in sub.levels:
+            levels.append((A, dq if A is eye else A.dot(dq)))
         states = {**dom.states, **sub.states}
         return ControlCommand(
             dq,

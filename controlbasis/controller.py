@@ -41,6 +41,10 @@ class State(StrEnum):
     CONVERGED = "1"  #: phi <= tol_value and |d phi / dt| <= tol_rate
 
 
+# enum members as module constants: a plain global read costs less than the class attribute
+_NOT_CONVERGED, _CONVERGED = State.NOT_CONVERGED, State.CONVERGED
+
+
 class ControlCommand:
     """One controller's (or compound's) output for one cycle.
 
@@ -291,17 +295,18 @@ class Controller:
         # the state (`_state`, inlined): converged by phi and its rate
         prev, self._previous_value = self._previous_value, value
         if prev is None or value > self.tol_value:
-            state = State.NOT_CONVERGED
+            state = _NOT_CONVERGED
         else:
             rate = abs(value - prev) / dt if dt > 0 else 0.0
-            state = State.CONVERGED if rate <= self.tol_rate else State.NOT_CONVERGED
+            state = _CONVERGED if rate <= self.tol_rate else _NOT_CONVERGED
         return ControlCommand(
             dq,
             state,
             {self.name: state},
             J,
             lambda: _unit_row(dq),
-            [(J, dq.copy() if J is self._identity else J.dot(dq))],
+            # joint-space rows keep dq itself (nothing downstream writes into level targets)
+            [(J, dq if J is self._identity else J.dot(dq))],
             value,
             error,
             gradient,

@@ -47,6 +47,9 @@ class StepStatus(StrEnum):
     INVALID_INPUT = "invalid_input"  #: NaN/inf joint positions
 
 
+_OK = StepStatus.OK  # a module constant: cheaper to read than the enum's class attribute
+
+
 @dataclass(slots=True)
 class StepResult:
     """Outcome of one control cycle.
@@ -421,7 +424,7 @@ class QPResolver:
         else:
             q_next = eff.apply(q, dq, self.dt)
         self._last_q = q_next
-        return StepResult(True, StepStatus.OK, note, dq, delta_q, q_next, command, solved)
+        return StepResult(True, _OK, note, dq, delta_q, q_next, command, solved)
 
     def _fail(self, q, command, status, reason):
         n = self._n
