@@ -43,8 +43,8 @@ The model is small and explainable, linear on standardised features:
 * the diagnosed type is the component with the largest normalised |estimate|, its sign that
   estimate's sign, its magnitude the |estimate|; the type probabilities are a softmax of the
   normalised |estimates| with a temperature fitted on the out-of-fold type log-loss; the sign
-  probability and the magnitude's sigma come from each component's robust out-of-fold error
-  (a Gaussian reading of the estimate);
+  probability and the magnitude's sigma come from each component's out-of-fold error
+  (:func:`robust_sigma`; a Gaussian reading of the estimate);
 * a diagnosis lists its largest feature contributions to the diagnosed component.
 
 Persistence is plain JSON (``format`` :data:`FORMAT_NAME`, ``format_version``
@@ -405,11 +405,19 @@ def sign_probability(estimate: float, sigma: float) -> float:
     return float(norm.cdf(abs(estimate) / max(sigma, 1e-12)))
 
 
-def robust_sigma(residuals: np.ndarray) -> np.ndarray:
-    """Per-column robust standard deviation (1.4826 x median absolute deviation): a few
-    badly extrapolated trials must not inflate every sigma."""
-    r = np.asarray(residuals, float)
-    return 1.4826 * np.median(np.abs(r - np.median(r, axis=0)), axis=0)
+def robust_sigma(residuals: np.ndarray, y_type: np.ndarray | None = None) -> np.ndarray:
+    """Per component, the 68.27 % quantile of |out-of-fold residual| (the one-sigma radius
+    of a Gaussian, without letting a few badly extrapolated trials inflate it), over the
+    trials whose dominant type is that component when there are at least 3 of them (the
+    magnitude it qualifies is reported for those), else over all."""
+    r = np.abs(np.asarray(residuals, float))
+    out = np.quantile(r, 0.6827, axis=0)
+    if y_type is not None:
+        for j in range(r.shape[1]):
+            sel = np.asarray(y_type) == j
+            if sel.sum() >= 3:
+                out[j] = np.quantile(r[sel, j], 0.6827)
+    return out
 
 
 # ---- the diagnosis -------------------------------------------------------------------------
@@ -626,7 +634,7 @@ class DeviationDiagnoser:
             alpha = alphas[0] if self.alpha is not None else 3.0
         model = _fit_linear(X, Y, alpha)
         if splits:
-            sigma = np.maximum(robust_sigma(oof[alpha] - Y), 1e-3)
+            sigma = np.maximum(robust_sigma(oof[alpha] - Y, y_type), 1e-3)
             temperature = fit_temperature(oof[alpha], y_type)
             oof_acc = float((np.abs(oof[alpha]).argmax(axis=1) == y_type).mean())
         else:  # too few groups to measure: broad guesses (half the generator range)

@@ -110,6 +110,10 @@ def test_type_and_sign_probabilities():
     # robust sigma ignores a few wild residuals
     r = np.concatenate([rng.normal(0, 0.1, (200, 3)), np.full((5, 3), 50.0)])
     assert np.all(np.abs(robust_sigma(r) - 0.1) < 0.03)
+    # per component over the trials of that dominant type when there are enough
+    r[:100, 0] *= 10.0
+    y = np.r_[np.zeros(100, int), np.ones(105, int)]
+    assert robust_sigma(r, y)[0] > 0.7 and abs(robust_sigma(r, y)[1] - 0.1) < 0.03
 
 
 def _log(delta_fy_n: float = 0.0, contact_at_s: float | None = 3.3, t_end_s: float = 4.0):
