@@ -70,3 +70,20 @@ def test_full_panda_model_keeps_fingers_fixed(panda):
     result = QPResolver(panda.effector).step(ctrl, q)
     assert np.array_equal(result.q_next[7:], [0.02, 0.03])
     assert np.linalg.norm(result.dq) > 0
+
+
+def test_pose_reference_is_the_controllers_own_copy(panda):
+    """Mutating the SE3 that was assigned, or the one the getter returns, changes nothing:
+    the controller validated and keeps its own copy (assign again to change the target)."""
+    model, eff = panda.model, panda.effector
+    ctrl = pose_controller(eff, panda.tip, gain=20.0)
+    model.update(panda.home)
+    target = model.frame_pose(panda.tip)
+    target.translation = target.translation + np.array([0.05, 0.0, 0.0])
+    ctrl.reference = target
+    before = ctrl.evaluate().dq.copy()
+    target.translation = target.translation + np.array([0.0, 0.2, 0.0])
+    ctrl.reference.translation = np.zeros(3)
+    ctrl._previous_value = None
+    assert np.array_equal(ctrl.evaluate().dq, before)
+    assert np.allclose(ctrl.reference.translation, target.translation - [0.0, 0.2, 0.0])

@@ -101,3 +101,50 @@ def test_posture_and_joint_limit_barrier(panda):
     assert np.all(e[2:] == 0.0)
     J = barrier.jacobian(sensor, None, None)
     assert np.array_equal(J[:, eff.v_indices], np.eye(7))
+
+
+@pytest.mark.parametrize("stiffness", [1.0, [1.0, 2.0, 3.0, 0.5, 0.5, 4.0]])
+def test_evaluate_sensor_matches_the_step_by_step_evaluation(arm, stiffness):
+    """The fused per-cycle `evaluate_sensor` gives exactly what measure + evaluate_with_jacobian
+    give (pose, posture, barrier, with and without K = I), and None on a NaN configuration."""
+    model, eff = arm.model, arm.effector
+    rng = np.random.default_rng(8)
+    frame, joints = FrameSensor(model, arm.tip), JointPositionSensor(eff)
+    pose = PosePotential(stiffness)
+    pose.bind(frame, eff)
+    posture = PosturePotential(2.5 if isinstance(stiffness, list) else stiffness)
+    posture.bind(joints, eff)
+    barrier = JointLimitBarrier(margin=0.3)
+    barrier.bind(joints, eff)
+    model.update(model.random_configuration(rng, 0.6))
+    pose_ref = pose.check_reference(model.frame_pose(arm.tip))
+    posture_ref = posture.check_reference(eff.positions(model.q))
+    for _ in range(5):
+        model.update(model.random_configuration(rng, 0.9))
+        for potential, sensor, ref in ((pose, frame, pose_ref), (posture, joints, posture_ref),
+                                       (barrier, joints, None)):
+            value, e, g, J = potential.evaluate_sensor(sensor, ref)
+            pv, J2 = potential.evaluate_with_jacobian(sensor, potential.measure(sensor), ref)
+            assert value == pv.value
+            assert np.array_equal(e, pv.error) and np.array_equal(g, pv.gradient)
+            assert np.array_equal(J, J2)
+            assert np.allclose(g, potential.stiffness * e)
+    q = model.q.copy()
+    q[0] = np.nan
+    model.update(q)
+    assert pose.evaluate_sensor(frame, pose_ref) is None
+    assert posture.evaluate_sensor(joints, posture_ref) is None
+
+
+def test_stiffness_can_be_reassigned(panda):
+    eff = panda.effector
+    sensor = JointPositionSensor(eff)
+    posture = PosturePotential()
+    posture.bind(sensor, eff)
+    panda.model.update(panda.home)
+    ref = posture.check_reference(eff.positions(panda.home) + 0.1)
+    posture.stiffness = 2.0
+    _, e, g, _ = posture.evaluate_sensor(sensor, ref)
+    assert np.allclose(g, 2.0 * e)
+    with pytest.raises(ValueError, match="stiffness"):
+        posture.stiffness = -1.0
