@@ -189,4 +189,7 @@ def pivot_approach(
         Guard(~finite_wrench(), "non-finite wrench sensor value"),
         Guard(force_norm("S") > p.wrench_limit_N, f"wrench above the {p.wrench_limit_N:g} N limit"),
     ]
+    if recovery is not None:  # an attempt that outlasts the trial's maximum time has failed
+        guards.append(Guard(time_in_attempt() > p.max_time_s, "maximum attempt time",
+                            target=RECOVER))
     return Automaton(states, initial="Approach", guards=guards)

@@ -62,7 +62,11 @@ class RecoveryPolicy:
     diagnosis below it aborts instead of a blind retry. ``backoff_m`` / ``backoff_s``: the
     back-off distance (m) along the approach axis and its duration (s).
     ``max_failure_p_success``: with a Mating-end verifier, recover only when its P(success) is
-    below this (and below the verifier's own threshold).
+    below this (and below the verifier's own threshold). ``correct``: ``"joint"`` corrects
+    every component of the diagnoser's joint estimate that is significant (|estimate| >
+    ``significance`` x its sigma; models without a joint estimate fall back to the dominant
+    type), ``"dominant"`` only the diagnosed type's component. ``max_offset``: a diagnosis
+    beyond (dx m, dy m, dyaw rad) — the authors' generator ranges — is implausible: abort.
     """
 
     max_retries: int = 2
@@ -70,8 +74,13 @@ class RecoveryPolicy:
     backoff_m: float = 0.02
     backoff_s: float = 1.0
     max_failure_p_success: float = 0.05
+    correct: str = "joint"
+    significance: float = 2.0
+    max_offset: tuple[float, float, float] = (0.02, 0.02, 0.5)
 
     def __post_init__(self) -> None:
+        if self.correct not in ("joint", "dominant"):
+            raise ValueError(f"correct: must be 'joint' or 'dominant', got {self.correct!r}")
         if not isinstance(self.max_retries, int) or self.max_retries < 0:
             raise ValueError(f"max_retries: must be an integer >= 0, got {self.max_retries!r}")
         if not 0.0 <= self.min_confidence <= 1.0:
@@ -86,7 +95,8 @@ class RecoveryPolicy:
     def to_json(self) -> dict:
         return {"max_retries": self.max_retries, "min_confidence": self.min_confidence,
                 "backoff_m": self.backoff_m, "backoff_s": self.backoff_s,
-                "max_failure_p_success": self.max_failure_p_success}
+                "max_failure_p_success": self.max_failure_p_success, "correct": self.correct,
+                "significance": self.significance, "max_offset": list(self.max_offset)}
 
 
 @dataclass
@@ -237,16 +247,41 @@ class InLoopRecovery:
                         f"confidence {diag.confidence:.2f} < {self.policy.min_confidence:g}); "
                         f"no blind retry after {att.failure}")
             return
+        step = self._correction_step(diag)
+        names = ("dx", "dy", "dyaw")
+        if any(abs(v) > lim for v, lim in zip(step, self.policy.max_offset, strict=True)):
+            self._abort(ctx, "recovery: implausible diagnosis (" + ", ".join(
+                f"{n} {v:+.4g}" for n, v in zip(names, step, strict=True)) + " beyond the "
+                f"deviation limits {list(self.policy.max_offset)}); no retry after "
+                f"{att.failure}")
+            return
         est = self.estimate
-        dx, dy, dyaw = diag.deviation
-        self.estimate = Deviation(float(np.clip(est.dx_m + dx, -0.1, 0.1)),
-                                  float(np.clip(est.dy_m + dy, -0.1, 0.1)),
-                                  float(np.clip(est.dyaw_rad + dyaw, -math.pi / 2, math.pi / 2)))
+        self.estimate = Deviation(float(np.clip(est.dx_m + step[0], -0.1, 0.1)),
+                                  float(np.clip(est.dy_m + step[1], -0.1, 0.1)),
+                                  float(np.clip(est.dyaw_rad + step[2], -math.pi / 2,
+                                                math.pi / 2)))
         att.decision = "retry"
         att.reason = (f"{att.failure}: diagnosed {diag.type} {diag.sign:+d} "
                       f"{diag.magnitude:.4g} {diag.unit} (confidence {diag.confidence:.2f}); "
-                      "back off, retry from Approach")
+                      "correcting " + ", ".join(f"{n} {-v:+.4g}" for n, v in
+                                                zip(names, step, strict=True) if v)
+                      + "; back off, retry from Approach")
         self.stop_reason = att.reason
+
+    def _correction_step(self, diag: Any) -> tuple[float, float, float]:
+        """The deviation (dx m, dy m, dyaw rad) this diagnosis adds to the estimate."""
+        joint = getattr(diag, "estimate", None)
+        sigma = getattr(diag, "estimate_sigma", None)
+        if self.policy.correct == "dominant" or joint is None or sigma is None \
+                or not any(joint):
+            return tuple(float(v) for v in diag.deviation)  # type: ignore[return-value]
+        k = self.policy.significance
+        out = [float(e) if abs(e) > k * float(sg) else 0.0
+               for e, sg in zip(joint, sigma, strict=True)]
+        # the diagnosed type's component is always corrected (it passed the confidence bar)
+        i = ("x", "y", "yaw").index(diag.type)
+        out[i] = float(diag.deviation[i])
+        return out[0], out[1], out[2]
 
     def _diagnose(self, trial: Any) -> Any:
         """The diagnoser's :class:`rcbht.diagnosis.Diagnosis` of one attempt's trial (the

@@ -114,6 +114,16 @@ def test_attempt_trial_is_relative_to_the_attempt_start():
     assert tr.wrench.shape == (21, 6)
 
 
+def _diagnosis(kind: str, value: float, p: float, estimate=(0.0, 0.0, 0.0),
+               sigma=(0.0, 0.0, 0.0)):
+    from rcbht.diagnosis import Diagnosis
+
+    probs = {k: (p if k == kind else (1 - p) / 2) for k in ("x", "y", "yaw")}
+    return Diagnosis("t", kind, probs, 1 if value >= 0 else -1, 1.0, abs(value), 0.001,
+                     "rad" if kind == "yaw" else "m", [], estimate=estimate,
+                     estimate_sigma=sigma)
+
+
 class _FixedDiagnoser:
     """A stand-in diagnoser returning one fixed diagnosis (type, signed value, confidence)."""
 
@@ -123,11 +133,20 @@ class _FixedDiagnoser:
         self.kind, self.value, self.p = kind, value, p
 
     def diagnose(self, item):
-        from rcbht.diagnosis import Diagnosis
+        return _diagnosis(self.kind, self.value, self.p)
 
-        probs = {k: (self.p if k == self.kind else (1 - self.p) / 2) for k in ("x", "y", "yaw")}
-        return Diagnosis(item.name, self.kind, probs, 1 if self.value >= 0 else -1, 1.0,
-                         abs(self.value), 0.001, "rad" if self.kind == "yaw" else "m", [])
+
+def test_correction_uses_the_significant_components_of_the_joint_estimate():
+    sigma = (0.0004, 0.0004, 0.002)
+    d = _diagnosis("yaw", -0.29, 0.9, estimate=(-0.0052, -0.0003, -0.29), sigma=sigma)
+    joint = InLoopRecovery(_FixedDiagnoser("x", 0, 1), RecoveryPolicy())
+    assert joint._correction_step(d) == (-0.0052, 0.0, -0.29)  # dy within 2 sigma: kept 0
+    dominant = InLoopRecovery(_FixedDiagnoser("x", 0, 1), RecoveryPolicy(correct="dominant"))
+    assert dominant._correction_step(d) == (0.0, 0.0, -0.29)
+    no_joint = _diagnosis("x", 0.006, 0.9)  # a model without a joint estimate
+    assert joint._correction_step(no_joint) == (0.006, 0.0, 0.0)
+    with pytest.raises(ValueError, match="correct"):
+        RecoveryPolicy(correct="all")
 
 
 @pytest.mark.slow
@@ -164,15 +183,21 @@ def test_a_failing_case_is_recovered_in_one_run(tmp_path):
 
 @pytest.mark.slow
 def test_low_confidence_aborts_and_a_wrong_retry_stops_at_the_wrench_limit(tmp_path):
-    """A diagnosis below the confidence bar aborts at once with the reason (one attempt, no
-    back-off); a confident but wrong diagnosis (x -10 mm for a yaw failure) sends the retry
-    into the tray, and the wrench-limit guard aborts it at the first sample above 60 N."""
+    """A diagnosis below the confidence bar, or beyond the deviation limits, aborts at once
+    with the reason (one attempt, no back-off); a confident but wrong diagnosis (x -10 mm for
+    a yaw failure) sends the retry into the tray, and the wrench-limit guard aborts it at the
+    first sample above 60 N."""
     low = InLoopRecovery(_FixedDiagnoser("yaw", 0.3, 0.4), RecoveryPolicy(min_confidence=0.5))
     res = run_trial(TrialConfig(dyaw=0.3, seed=4), recovery=low)
     assert res.outcome == "failure" and res.abort_reason.startswith(
         "recovery: low-confidence diagnosis (yaw +1, confidence 0.40 < 0.5)")
     assert res.recovery["n_attempts"] == 1
     assert res.recovery["attempts"][0]["decision"] == "abort"
+
+    absurd = InLoopRecovery(_FixedDiagnoser("y", 0.5, 0.99), RecoveryPolicy())
+    res = run_trial(TrialConfig(dyaw=0.3, seed=4), recovery=absurd)
+    assert res.abort_reason.startswith("recovery: implausible diagnosis (dx +0, dy +0.5")
+    assert res.recovery["n_attempts"] == 1
 
     wrong = InLoopRecovery(_FixedDiagnoser("x", -0.01, 0.99), RecoveryPolicy(max_retries=1))
     res = run_trial(TrialConfig(dyaw=0.3, seed=4), recovery=wrong)
