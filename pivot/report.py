@@ -402,7 +402,8 @@ def plot_envelope_pair(a_rows: Sequence[dict], b_rows: Sequence[dict], box, path
                        titles: tuple[str, str], sides: tuple[EnvelopeSide, EnvelopeSide]
                        ) -> Path:
     """Two envelopes side by side (one row per pair of varied deviations), coloured by final
-    ground truth; a retry that succeeded is ringed; the common box drawn dashed."""
+    ground truth (successes drawn over failures that share a projection); a retry that
+    succeeded is ringed; the common box drawn dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -422,7 +423,8 @@ def plot_envelope_pair(a_rows: Sequence[dict], b_rows: Sequence[dict], box, path
                                          strict=True):
             v = np.array([[float(r[c]) for c in ("dx_m", "dy_m", "dyaw_rad")] for r in rows])
             outcome = np.array([r["outcome"] for r in rows])
-            for label, colour in (("success", "tab:green"), ("failure", "tab:red")):
+            # failures first: a success hidden behind a failure of the same projection shows
+            for label, colour in (("failure", "tab:red"), ("success", "tab:green")):
                 m = outcome == label
                 ax.scatter(v[m, a] * AXES[a][2], v[m, b] * AXES[b][2], s=16, c=colour,
                            alpha=0.8, edgecolors="none", label=f"{label} (final ground truth)")
