@@ -281,7 +281,7 @@ class Controller:
         elif self._damping2 > 0:
             # damped pseudo-inverse by Cholesky (see `_damped_pinv_step`), inlined: this runs
             # for every pose controller every cycle
-            JJt = J.dot(J.T)
+            JJt = J.dot(J.T.copy())  # a C-ordered J^T: the plain product, same sums and order
             # lower, overwriting both operands (temporaries of this call)
             _, y, info = _dposv((JJt + self._damping_eye_m).T, neg_step, 1, 1, 1)
             if info == 0:
