@@ -193,8 +193,8 @@ class PosePotential(Potential):
     def __init__(self, stiffness: ArrayLike = 1.0):
         super().__init__(stiffness)
         self._jacobian_map = np.eye(6)  # lower-right block rewritten every evaluation
-        # the last checked reference and copies of its parts (R_ref^T, p_ref): evaluating
-        # against it then reads no SE3 attribute (each read is a copy made by Pinocchio)
+        # the last checked reference and its parts (R_ref^T, p_ref): evaluating against it
+        # then reads no SE3 attribute (each read builds a new array object in Pinocchio)
         self._checked: tuple[pin.SE3, np.ndarray, np.ndarray] | None = None
 
     def check_reference(self, reference):
@@ -254,7 +254,7 @@ class PosePotential(Potential):
         else:  # e.g. a reference converted from another frame this cycle
             R_ref_T, p_ref = reference.rotation.T, reference.translation
         R = measurement.rotation
-        R_err = R_ref_T.dot(R)  # SE3.rotation returns a copy; .T is free
+        R_err = R_ref_T.dot(R)  # R_ref^T R (.T is a free view)
         e = np.concatenate((measurement.translation - p_ref, pin.log3(R_err)))
         g = e if self._unit_stiffness else self._stiffness * e
         # J = blockdiag(I, Jlog3(R_err) R^T) J_LWA: one 6x6 product, its identity block fixed
