@@ -75,7 +75,7 @@ class RecoveryPolicy:
     backoff_s: float = 1.0
     max_failure_p_success: float = 0.05
     correct: str = "joint"
-    significance: float = 2.0
+    significance: float = 3.0
     max_offset: tuple[float, float, float] = (0.02, 0.02, 0.5)
 
     def __post_init__(self) -> None:

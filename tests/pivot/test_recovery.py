@@ -140,7 +140,7 @@ def test_correction_uses_the_significant_components_of_the_joint_estimate():
     sigma = (0.0004, 0.0004, 0.002)
     d = _diagnosis("yaw", -0.29, 0.9, estimate=(-0.0052, -0.0003, -0.29), sigma=sigma)
     joint = InLoopRecovery(_FixedDiagnoser("x", 0, 1), RecoveryPolicy())
-    assert joint._correction_step(d) == (-0.0052, 0.0, -0.29)  # dy within 2 sigma: kept 0
+    assert joint._correction_step(d) == (-0.0052, 0.0, -0.29)  # dy within 3 sigma: kept 0
     dominant = InLoopRecovery(_FixedDiagnoser("x", 0, 1), RecoveryPolicy(correct="dominant"))
     assert dominant._correction_step(d) == (0.0, 0.0, -0.29)
     no_joint = _diagnosis("x", 0.006, 0.9)  # a model without a joint estimate
