@@ -47,6 +47,12 @@ def test_cli_bad_recover_options_exit_2_and_write_nothing(tmp_path, capsys):
                  "--out", str(out)]) == 2
     assert "none.json" in capsys.readouterr().err
     assert not out.exists()
+    sweep = tmp_path / "sweep"
+    assert main(["sweep", "--out", str(sweep), "--n", "1", "--recover", "--diagnoser",
+                 str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("snapsense sweep: error: --recover:") and "m.json" in err
+    assert not (sweep / "trial_00000").exists()
 
 
 def test_guard_to_a_recover_state_and_attempt_time():
