@@ -37,8 +37,11 @@ from rcbht.features import (
 from rcbht.writers import write_atomic
 
 FORMAT_NAME = "snapsense.rcbht.SnapVerifier"
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)  # 1: no learned failed-state head (the rule names the state)
+FORMAT_VERSION = 3
+# 1: no learned failed-state head (the rule names the state); 2: Platt calibration only;
+# 3: the calibration may also be an isotonic map
+READABLE_VERSIONS = (1, 2, 3)
+CALIBRATIONS: tuple[str, ...] = ("platt", "isotonic", "auto")
 VERIFIED_STATES: tuple[str, ...] = ("Rotation", "Snap", "Mating")
 
 
@@ -206,9 +209,53 @@ def _sigmoid(v: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(v, dtype=float)))
 
 
-def _calibrated(model: Mapping, calib: Sequence[float], X: np.ndarray) -> np.ndarray:
-    a, b = float(calib[0]), float(calib[1])
-    return _sigmoid(a * score_raw(model, X) + b)
+def _calibrated(model: Mapping, calib, X: np.ndarray) -> np.ndarray:
+    """Calibrated P(success): Platt `[a, b]` (sigmoid(a·s + b)) or an isotonic map
+    `{"kind": "isotonic", "x": [...], "y": [...]}` (piecewise linear in the raw score,
+    constant beyond its ends)."""
+    return _apply_calibration(calib, score_raw(model, X))
+
+
+def _apply_calibration(calib, scores: np.ndarray) -> np.ndarray:
+    scores = np.asarray(scores, dtype=float)
+    if isinstance(calib, Mapping):
+        if calib.get("kind") != "isotonic":
+            raise ModelFormatError(f"unknown calibration kind {calib.get('kind')!r}")
+        return np.interp(scores, np.asarray(calib["x"], float), np.asarray(calib["y"], float))
+    return _sigmoid(float(calib[0]) * scores + float(calib[1]))
+
+
+def _fit_isotonic(scores: np.ndarray, y: np.ndarray, prior_weight: float = 1.0) -> dict:
+    """Isotonic calibration map of out-of-fold scores; each step's probability is shrunk
+    towards the class prior by `prior_weight` pseudo-trials (a step of three trials of one
+    class does not say 0 or 1)."""
+    from sklearn.isotonic import IsotonicRegression
+
+    iso = IsotonicRegression(out_of_bounds="clip", y_min=0.0, y_max=1.0)
+    iso.fit(scores, y)
+    x = np.asarray(iso.X_thresholds_, float)
+    p = np.asarray(iso.y_thresholds_, float)
+    # trials per step: the sorted scores between consecutive distinct step values
+    order = np.sort(scores)
+    counts = np.array([np.sum(np.isclose(iso.predict(order), v)) for v in p], float)
+    prior = float(np.mean(y))
+    p = (p * counts + prior * prior_weight) / (counts + prior_weight)
+    return {"kind": "isotonic", "x": x.tolist(), "y": p.tolist()}
+
+
+def _cv_calibration_brier(kind: str, scores: np.ndarray, y: np.ndarray, seed: int) -> float:
+    """Brier of a calibrator fitted and scored on disjoint folds of the out-of-fold scores."""
+    from sklearn.model_selection import StratifiedKFold
+
+    k = int(min(5, np.bincount(y, minlength=2).min()))
+    if k < 2:
+        return math.inf
+    p = np.zeros(len(y))
+    for train, test in StratifiedKFold(k, shuffle=True, random_state=seed).split(scores, y):
+        calib = (_fit_isotonic(scores[train], y[train]) if kind == "isotonic"
+                 else _platt(scores[train], y[train]))
+        p[test] = _apply_calibration(calib, scores[test])
+    return _brier(p, y)
 
 
 # ---- the optional pRCBHT feature group ---------------------------------------------------
@@ -502,6 +549,10 @@ class SnapVerifier:
     profile: taxonomy profile of `rcbht.taxonomy.analyze` (default rcbht-2016).
     prcbht_profile: None (default), or a pRCBHT profile whose per-state beliefs and SVL
         verdicts become features (group "prcbht"; out-of-fold for the training trials).
+    calibration: how the chosen model's out-of-fold scores become P(success): "platt"
+        (default; sigmoid(a·s + b)), "isotonic" (a monotone step map, each step shrunk
+        towards the class prior by one pseudo-trial), or "auto" (whichever has the lower
+        Brier when fitted and scored on disjoint folds of those out-of-fold scores).
     """
 
     def __init__(
@@ -516,6 +567,7 @@ class SnapVerifier:
         random_state: int = 0,
         profile: str | None = None,
         prcbht_profile: str | None = None,
+        calibration: str = "platt",
     ) -> None:
         self.model_type = model_type
         self.lr_Cs = lr_Cs
@@ -527,6 +579,7 @@ class SnapVerifier:
         self.random_state = random_state
         self.profile = profile
         self.prcbht_profile = prcbht_profile
+        self.calibration = calibration
 
     # -- helpers
     def get_params(self) -> dict:
@@ -542,6 +595,7 @@ class SnapVerifier:
             "random_state": int(self.random_state),
             "profile": self.profile,
             "prcbht_profile": self.prcbht_profile,
+            "calibration": self.calibration,
         }
 
     def _extractor(self) -> FeatureExtractor:
@@ -641,6 +695,9 @@ class SnapVerifier:
         cols = self._columns()
         X = np.asarray(prefix[4], float)[:, cols]
         splits = _cv_splits(y, g, self.inner_folds, self.random_state)
+        if self.calibration not in CALIBRATIONS:
+            raise ValueError(f"calibration {self.calibration!r}: expected "
+                             f"{', '.join(CALIBRATIONS)}")
         if isinstance(self.threshold, str):
             if self.threshold not in ("prior", "cv"):
                 raise ValueError(f"threshold {self.threshold!r}: a number, 'prior' or 'cv'")
@@ -663,17 +720,31 @@ class SnapVerifier:
             report.append(entry)
             key = (entry["brier"], -entry["balanced_accuracy"])
             if best is None or key < best[0]:
-                best = (key, cand, calib, p)
+                best = (key, cand, calib, p, oof)
+        calibration = [1.0, 0.0]
+        self.calibration_selection_ = None
         if best is None:  # too few trials for cross-validation: first candidate, no calibration
-            cand, calib = cands[0], (1.0, 0.0)
+            cand = cands[0]
         else:
-            _, cand, calib, p_best = best
+            _, cand, calib, p_best, oof_best = best
+            calibration = [float(calib[0]), float(calib[1])]
+            if self.calibration in ("isotonic", "auto"):
+                iso = _fit_isotonic(oof_best, y)
+                if self.calibration == "isotonic":
+                    calibration = iso
+                else:  # the calibrator with the lower Brier on held-out out-of-fold scores
+                    briers = {k: _cv_calibration_brier(k, oof_best, y, self.random_state)
+                              for k in ("platt", "isotonic")}
+                    self.calibration_selection_ = briers
+                    if briers["isotonic"] < briers["platt"]:
+                        calibration = iso
+                p_best = _apply_calibration(calibration, oof_best)
             if self.threshold == "cv":
                 self.threshold_ = _best_cut(p_best, y, cut)
         self.selection_ = report
         self.candidate_ = cand.label
         self.scorer_ = _fit_scorer(cand, X, y, self.random_state)
-        self.calibration_ = [float(calib[0]), float(calib[1])]
+        self.calibration_ = calibration
         # failed-state head: calibrated L2 logistic regressions on state prefixes
         head_cand = Candidate("logistic_regression", {"C": 0.1})
         self.state_heads_ = {}
@@ -804,7 +875,9 @@ class SnapVerifier:
         """Top features by |contribution| to the calibrated log-odds of success."""
         self._check_fitted()
         x = np.asarray(x_full, float)[self.columns_]
-        contrib = float(self.calibration_[0]) * score_contributions(self.scorer_, x)
+        # on the calibrated log-odds for Platt; on the raw score for an isotonic map
+        slope = 1.0 if isinstance(self.calibration_, Mapping) else float(self.calibration_[0])
+        contrib = slope * score_contributions(self.scorer_, x)
         order = np.argsort(-np.abs(contrib), kind="stable")[:top_k]
         return [
             {"feature": self.feature_names_[i], "value": float(x[i]),
@@ -854,7 +927,7 @@ class SnapVerifier:
             gbt_grid=tuple(tuple(g) for g in p["gbt_grid"]), inner_folds=p["inner_folds"],
             caps_s=p["caps_s"], use_state_features=p["use_state_features"],
             threshold=p["threshold"], random_state=p["random_state"], profile=p["profile"],
-            prcbht_profile=p.get("prcbht_profile"),
+            prcbht_profile=p.get("prcbht_profile"), calibration=p.get("calibration", "platt"),
         )
         names = model._all_names()
         if data["feature_names"] != [names[i] for i in data["columns"]]:
@@ -864,7 +937,8 @@ class SnapVerifier:
         model.candidate_ = data["candidate"]
         model.selection_ = data["selection"]
         model.scorer_ = data["scorer"]
-        model.calibration_ = list(data["calibration"])
+        calib = data["calibration"]
+        model.calibration_ = dict(calib) if isinstance(calib, Mapping) else list(calib)
         model.threshold_ = float(data["threshold"])
         model.state_heads_ = dict(data["state_heads"])
         # version 1 files have no learned failed-state head: the rule names the state

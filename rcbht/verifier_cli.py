@@ -97,6 +97,9 @@ def add_verifier_train_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-state-features", action="store_true",
                    help="(verifier) drop the state-file feature group (leak control)")
     p.add_argument("--seed", type=int, default=0, help="(verifier) random seed (folds, trees)")
+    p.add_argument("--calibration", default="platt", choices=("platt", "isotonic", "auto"),
+                   help="(verifier) probability calibration of the out-of-fold scores "
+                   "(default platt; auto = the lower held-out Brier of platt and isotonic)")
 
 
 def _failed_states_for(labels: dict, names: list[str]) -> list[str | None] | None:
@@ -132,7 +135,8 @@ def cmd_train_verifier(args: argparse.Namespace) -> int:
     groups = _groups_for(dirs)
     model = SnapVerifier(model_type=getattr(args, "verifier_model", "auto"),
                          use_state_features=not getattr(args, "no_state_features", False),
-                         random_state=getattr(args, "seed", 0))
+                         random_state=getattr(args, "seed", 0),
+                         calibration=getattr(args, "calibration", "platt"))
     try:
         model.fit([mats[i] for i in keep],
                   ["success" if labels[dirs[i].name].success else "failure" for i in keep],
@@ -216,6 +220,8 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variants", nargs="+", default=None,
                    help="--protocol variants: full no_state_features mating_cut equal_length "
                    "(default: these) and prcbht_features (slow)")
+    p.add_argument("--calibration", default="platt", choices=("platt", "isotonic", "auto"),
+                   help="--protocol: the SnapVerifier's probability calibration (default platt)")
     p.add_argument("--floor", type=float, nargs=2, action="append", default=[],
                    metavar=("SPLIT_INDEX", "MIN_BACC"),
                    help="exit 1 if the verifier's balanced accuracy (no_state_features "
@@ -247,8 +253,9 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
     if bad:
         raise CommandError(f"--variants: unknown {bad[0]!r}; choose from "
                             f"{', '.join(VARIANTS + OPTIONAL_VARIANTS)}")
+    params = {} if args.calibration == "platt" else {"calibration": args.calibration}
     cfg = ProtocolConfig(outer_folds=args.folds, source=args.matrices, variants=variants,
-                         progress=sys.stderr.isatty())
+                         progress=sys.stderr.isatty(), verifier_params=params)
     if args.prcbht_profiles is not None:
         cfg.prcbht_profiles = tuple(args.prcbht_profiles)
         cfg.with_prcbht = bool(args.prcbht_profiles)

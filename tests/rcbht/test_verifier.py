@@ -121,6 +121,35 @@ def test_json_round_trip_gives_identical_probabilities(synthetic, tmp_path, mode
                                    gbt.decision_function(Xc), rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("calibration", ["isotonic", "auto"])
+def test_isotonic_and_auto_calibration_round_trip(synthetic, tmp_path, calibration):
+    mats = synthetic["mats"]
+    model = SnapVerifier(model_type="logistic_regression", inner_folds=4, random_state=1,
+                         calibration=calibration)
+    model.fit([mats[p] for p in synthetic["train"]], synthetic["labels"])
+    if calibration == "isotonic":
+        assert model.calibration_["kind"] == "isotonic"
+    else:  # auto records the held-out Brier of both calibrators and keeps the lower one
+        briers = model.calibration_selection_
+        kind = "isotonic" if briers["isotonic"] < briers["platt"] else "platt"
+        assert (isinstance(model.calibration_, dict)) == (kind == "isotonic")
+    trials = [mats[p] for p in (synthetic["ok"], synthetic["jam"], *synthetic["train"])]
+    X = model.features(trials)
+    p = model.predict_proba_features(X)[:, 1]
+    assert np.all((p > 0.0) & (p < 1.0))  # shrunk towards the prior: never exactly 0 or 1
+    assert p[0] > model.threshold_ > p[1]
+    loaded = SnapVerifier.load(model.save(tmp_path / "m.json"))
+    np.testing.assert_array_equal(p, loaded.predict_proba_features(X)[:, 1])
+    assert model.verify(trials, top_k=3) == loaded.verify(trials, top_k=3)
+
+
+def test_unknown_calibration_is_a_clear_error(synthetic):
+    mats = synthetic["mats"]
+    with pytest.raises(ValueError, match="calibration 'sigmoid'"):
+        SnapVerifier(calibration="sigmoid").fit([mats[p] for p in synthetic["train"]],
+                                               synthetic["labels"])
+
+
 def test_gbt_contributions_add_up_to_the_score(synthetic):
     mats = synthetic["mats"]
     model = SnapVerifier(model_type="gradient_boosting", inner_folds=4)
