@@ -1,6 +1,7 @@
-"""Simulation speed of the full snap scene: HIRO (kinematic arm, visual body in the world) +
-table + tray + male cover with 4 cantilever snaps, wrist F/T sensor read every control step,
-physics at 1 kHz, 200 Hz control, one core.
+"""Simulation speed of the full snap scene: HIRO (kinematic arm whose forward kinematics
+drives the hand; its body joins the physics world only for pictures, snap-sim.md 9.0) + table +
+tray + male cover with 4 cantilever snaps, wrist F/T sensor read every control step, physics
+at 1 kHz, 200 Hz control, one core.
 
 The trial is the straight insertion of robots.trials (free-air approach, then contact from
 first touch through the snap to a seated hold). The joint trajectory (IK) is computed before
@@ -17,12 +18,12 @@ the same process (its ratio says how much of the gap is the machine's load), and
 effort from one untimed run (mean PGS iterations per step in free air and in contact, and the
 seated residual).
 
-Measured (one core, CPU time, shared machine at load average 5-9): 7-10x real time at 1 kHz,
-21-30x in the 500 Hz setting. The 1 kHz gap to 20x is the seated hold: with the cover pressed
-on the seat the solver runs all 50 iterations (residual 1e-3-1e-2, threshold 1e-6), since the
-kinematic hand and the seat contacts resist the same five degrees of freedom and the split
-between them is statically indeterminate (robots/world.py docstring); a seated step costs
-~3.5x a free-air one.
+Measured (one core, CPU time): ~20-22x real time at 1 kHz on the shared dev machine at load
+average ~4 (best of 12 interleaved runs; the former flat rim seat gave 11.3x at the same
+load and 12.4x on the quiet machine), ~27x in the 500 Hz setting. The seat is one frictionless
+support point (robots/parts.py), so the seated solve converges in ~10 PGS iterations
+(residual < 1e-7) instead of running all 50 on a statically indeterminate clamp; the contact
+phase averages ~14 iterations per step, most of them while the hooks slide over the catches.
 """
 
 from __future__ import annotations

@@ -320,7 +320,7 @@ class SnapWorld:
         self._R_sm, self._p_sm = mount.R, mount.apply(com_m)
         self._p_sm_floats = self._p_sm.tolist()
         self._n_hooks = len(self.hook_joints)
-        self._l5 = l5
+        self._l5, self._l5_quat = l5, l5.quat()
         self.probe = GroundTruthProbe(self.parts, self.sites, self.hand, self.part_link,
                                       self.hook_joints, self.tray, self.tray_pose_world, cid,
                                       seat=self.seat)
@@ -487,27 +487,30 @@ class SnapWorld:
         # period, so the error is ~r dtheta^2 / 8: 3e-9 m at 0.05 rad/s, 3e-5 m at full speed.
         # Plain floats: on 5 x 7 numbers numpy's call overhead costs more than the arithmetic
         # (same operations in the same order as the numpy version, same bits).
-        a = self._l5
+        a, qa = self._l5, self._l5_quat
         moving = bool((q0 != q1).any())
         if moving:
             b = self._fk_l5(q1)
-            qa, qb = a.quat(), b.quat()
-            if qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3] < 0:
-                qb = (-qb[0], -qb[1], -qb[2], -qb[3])
-            dq = [y - x for x, y in zip(qa, qb, strict=True)]
-            pa, pb_ = a.p.tolist(), b.p.tolist()
-            dp = [y - x for x, y in zip(pa, pb_, strict=True)]
+            qb = b.quat()
+            ax, ay, az, aw = qa
+            bx, by, bz, bw = qb
+            if ax * bx + ay * by + az * bz + aw * bw < 0:
+                bx, by, bz, bw = -bx, -by, -bz, -bw
+            dx, dy, dz, dw = bx - ax, by - ay, bz - az, bw - aw
+            px, py, pz = a.p.tolist()
+            qx, qy, qz = b.p.tolist()
+            ex, ey, ez = qx - px, qy - py, qz - pz
             pivots, quats = [], []
             for k in range(1, n + 1):
                 t = k / n
-                qk = [x + d * t for x, d in zip(qa, dq, strict=True)]
-                norm = math.sqrt(qk[0] * qk[0] + qk[1] * qk[1] + qk[2] * qk[2] + qk[3] * qk[3])
-                quats.append([v / norm for v in qk])
-                pivots.append([x + d * t for x, d in zip(pa, dp, strict=True)])
+                x, y, z, w = ax + dx * t, ay + dy * t, az + dz * t, aw + dw * t
+                norm = math.sqrt(x * x + y * y + z * z + w * w)
+                quats.append([x / norm, y / norm, z / norm, w / norm])
+                pivots.append([px + ex * t, py + ey * t, pz + ez * t])
         else:
-            b = a
+            b, qb = a, qa
             pivots = [a.p.tolist()] * n
-            quats = [list(a.quat())] * n
+            quats = [list(qa)] * n
         sensor = self.sensor_joint
         con = self.con
         maxf = self.config.constraint_max_force_N
@@ -533,7 +536,7 @@ class SnapWorld:
                 self._python_springs()
                 p.stepSimulation(physicsClientId=cid)
                 raw.append(p.getJointState(hand, sensor, physicsClientId=cid)[2])
-        self._l5 = b
+        self._l5, self._l5_quat = b, qb
         fl = p.getLinkState(hand, self.flange_link, computeForwardKinematics=1,
                             physicsClientId=cid)
         self._sensor = Pose.from_pos_quat(fl[4], fl[5])
