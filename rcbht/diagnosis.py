@@ -793,7 +793,8 @@ def cross_validate(X: np.ndarray, labels: Sequence[DeviationLabel], groups: Sequ
     """Grouped k-fold evaluation (no deviation in both a training and a test fold; each
     training fold runs its own inner grouped CV for alpha and the sigmas: nested).
 
-    Returns the held-out figures for ``all`` trials and the ``single``-component ones:
+    Returns the held-out figures for ``all`` trials, the ``single``-component ones and the
+    ``multi``-component ones:
     ``type_accuracy`` (dominant type), ``sign_accuracy`` (sign of the true dominant component,
     over trials whose type was right), ``median_abs_error`` per type (m or rad, type right),
     ``coverage_1sigma`` (share of those |errors| <= sigma), ``per_type`` recall,
@@ -814,8 +815,7 @@ def cross_validate(X: np.ndarray, labels: Sequence[DeviationLabel], groups: Sequ
         for i in test:
             preds[i] = model.diagnose_vector(X[i], str(i))
     rows = _rows(labels, preds, groups_arr.tolist())
-    return {"folds": len(splits), "all": _figures(rows),
-            "single": _figures([r for r in rows if r["single"]]), "rows": rows}
+    return {"folds": len(splits), **_parts(rows), "rows": rows}
 
 
 def evaluate(model: DeviationDiagnoser, X: np.ndarray, labels: Sequence[DeviationLabel]
@@ -827,8 +827,12 @@ def evaluate(model: DeviationDiagnoser, X: np.ndarray, labels: Sequence[Deviatio
         raise DiagnosisError(f"evaluate: {X.shape[0]} feature rows, {len(labels)} labels")
     preds = [model.diagnose_vector(x, str(i)) for i, x in enumerate(X)]
     rows = _rows(labels, preds, [lb.group_key() for lb in labels])
+    return {**_parts(rows), "rows": rows}
+
+
+def _parts(rows: list[dict]) -> dict:
     return {"all": _figures(rows), "single": _figures([r for r in rows if r["single"]]),
-            "rows": rows}
+            "multi": _figures([r for r in rows if not r["single"]])}
 
 
 def _rows(labels: Sequence[DeviationLabel], preds: Sequence[Diagnosis | None],

@@ -120,10 +120,11 @@ def _cmd_diagnose_train(args: argparse.Namespace) -> int:
     except DiagnosisError as exc:
         raise CommandError(str(exc)) from None
     if cv is not None:
-        model.training_["cross_validation"] = {k: cv[k] for k in ("folds", "all", "single")}
+        model.training_["cross_validation"] = {k: cv[k] for k in ("folds", "all", "single",
+                                                                  "multi")}
     if test is not None:
-        model.training_["test"] = {"n_trials": len(labels_t), "all": test["all"],
-                                   "single": test["single"]}
+        model.training_["test"] = {"n_trials": len(labels_t),
+                                   **{k: test[k] for k in ("all", "single", "multi")}}
     if args.plot:
         from .diagnosis_plot import plot_cross_validation
 
@@ -148,7 +149,7 @@ def _cmd_diagnose_train(args: argparse.Namespace) -> int:
                        (f"test ({len(test_dirs)} folders)", test)):
         if res is None:
             continue
-        for part in ("all", "single"):
+        for part in ("all", "single", "multi"):
             f = res[part]
             if not f["n"]:
                 continue
