@@ -152,7 +152,9 @@ def evaluate_sweep(
         if not folder.is_dir():
             raise SweepError(f"{folder}: listed in the manifest but missing; re-run the sweep")
 
-    model = SnapVerifier(random_state=seed)
+    # The report scores accuracy: with calibrated probabilities its Bayes cut is 0.5 (the
+    # verifier's default cut, the training success rate, maximises balanced accuracy instead).
+    model = SnapVerifier(random_state=seed, threshold=0.5)
     # the simulator's failed state of the training trials teaches the failed-state head
     model.fit([folders[i] for i in train_idx], [outcomes[i] for i in train_idx],
               failed_states=[usable[i]["failed_state"] or None for i in train_idx])
@@ -494,7 +496,7 @@ def format_report(report: SweepReport) -> str:
         f"  accuracy           {report.accuracy:.3f}",
         f"  balanced accuracy  {report.balanced_accuracy:.3f}",
         f"  Brier score        {report.brier:.4f}",
-        f"  (verdict: success iff P(success) >= {report.threshold:.3f}, learned in training)",
+        f"  (verdict: success iff calibrated P(success) >= {report.threshold:.3f})",
         f"  failed state named {fsa}",
         "  confusion (rows: ground truth, columns: verdict)",
         "             success failure",
