@@ -84,6 +84,12 @@ from robots.transforms import Pose
 
 _PIVOT_IIR = (0.018299, 0.054897, 0.92681)  # pivot.md 4.5, as coded (first-order)
 _PD_FORCE_CAP = 1e9   # N: the plugin clamps its PD force; the springs are unclamped
+# The hooks' outward stop sits this far (m, or rad for hinges) beyond their rest position:
+# PyBullet adds a joint-limit row to every solve while a joint sits exactly on its limit, and
+# a hook at rest on a stop at 0 cost ~10 % of every step (measured, benchmarks/sim_speed.py);
+# 10 um of outward travel leaves the signature unchanged (peak, crest drop, click, seated
+# level equal to 4 digits)
+_HOOK_STOP_CLEARANCE = 1e-5
 _RARM = list(hiro.RARM_INDICES)
 _ARMS = list(hiro.RARM_INDICES) + list(hiro.LARM_INDICES)
 
@@ -289,7 +295,7 @@ class SnapWorld:
         self._explicit = h.spring == "explicit"
         for j in self.hook_joints:
             p.changeDynamics(self.hand, j, jointDamping=0.0 if self._explicit else c_hook,
-                             jointLowerLimit=0.0, jointUpperLimit=h.joint_limit,
+                             jointLowerLimit=-_HOOK_STOP_CLEARANCE, jointUpperLimit=h.joint_limit,
                              physicsClientId=cid)
         p.enableJointForceTorqueSensor(self.hand, self.sensor_joint, 1, physicsClientId=cid)
         # wrist spring at its static deflection
