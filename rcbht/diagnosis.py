@@ -211,7 +211,9 @@ class SignatureSpec:
     ``start_s`` / ``stop_s`` bound the blended waypoint segment (pivot.md §7: 2.51 s to
     4.50 s), cut into bins of ``step_s``; the baseline is the mean over the ``baseline_s``
     before ``start_s``; first contact is the first sample after ``start_s`` whose force
-    differs from the baseline by more than ``contact_threshold_n`` (N) on some axis.
+    differs from the baseline by more than ``contact_threshold_n`` (N) on some axis. Free
+    space ends ``contact_guard_s`` before that (the force already rises below the
+    threshold), and a bin less than half in free space holds the previous bin's value.
     """
 
     start_s: float = 2.5
@@ -219,12 +221,16 @@ class SignatureSpec:
     step_s: float = 0.1
     baseline_s: float = 0.2
     contact_threshold_n: float = 0.5
+    contact_guard_s: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("step_s", "baseline_s", "contact_threshold_n"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise DiagnosisError(f"signature {name} must be positive, got {v!r}")
+        if not (math.isfinite(self.contact_guard_s) and self.contact_guard_s >= 0):
+            raise DiagnosisError(f"signature contact_guard_s must be >= 0, got "
+                                 f"{self.contact_guard_s!r}")
         if not (math.isfinite(self.start_s) and math.isfinite(self.stop_s)
                 and self.stop_s > self.start_s and self.start_s >= self.baseline_s):
             raise DiagnosisError(f"signature window [{self.start_s}, {self.stop_s}] s must "
@@ -270,13 +276,16 @@ def wrench_signature(time_s: np.ndarray, wrench: np.ndarray, approach_start_s: f
     hits = np.flatnonzero((rel > eps) & touching)
     contact_rel = float(rel[hits[0]]) if hits.size else None
     span = spec.stop_s - spec.start_s
-    free_end = min(contact_rel if contact_rel is not None else math.inf, span)
+    free_end = min(contact_rel - spec.contact_guard_s if contact_rel is not None else math.inf,
+                   span)
     index = np.floor(rel / spec.step_s + 1e-6).astype(int)
+    period = float(np.median(np.diff(rel))) if rel.size > 1 else spec.step_s
+    min_samples = max(1, int(math.ceil(0.5 * spec.step_s / max(period, 1e-9) - 1e-6)))
     out = np.zeros(6 * n_bins + 1)
     last = np.zeros(6)
     for b in range(n_bins):
         sel = (index == b) & (rel < free_end - eps)
-        if sel.any():
+        if sel.sum() >= min_samples:
             last = w[sel].mean(axis=0) - base
         out[6 * b: 6 * b + 6] = last
     # no contact before the log ends: the delay is at least what was seen
