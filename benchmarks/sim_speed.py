@@ -18,12 +18,13 @@ the same process (its ratio says how much of the gap is the machine's load), and
 effort from one untimed run (mean PGS iterations per step in free air and in contact, and the
 seated residual).
 
-Measured (one core, CPU time): ~20-22x real time at 1 kHz on the shared dev machine at load
-average ~4 (best of 12 interleaved runs; the former flat rim seat gave 11.3x at the same
-load and 12.4x on the quiet machine), ~27x in the 500 Hz setting. The seat is one frictionless
-support point (robots/parts.py), so the seated solve converges in ~10 PGS iterations
-(residual < 1e-7) instead of running all 50 on a statically indeterminate clamp; the contact
-phase averages ~14 iterations per step, most of them while the hooks slide over the catches.
+Measured (one core, CPU time): 17-18x real time at 1 kHz on the shared dev machine at load
+average 2.7, 1.5-1.6x the snap-sim peer (which ran at 10.9-11.1 k steps/s then, 15.1 k on the
+quiet machine: ~24x projected there); the former flat rim seat gave 12.4x quiet (0.82x the
+peer). The seat is one frictionless support point (robots/parts.py), so the seated solve
+converges in ~10 PGS iterations (residual < 1e-7) instead of running all 50 on a statically
+indeterminate clamp; the contact phase averages ~11 iterations per step, most of them while
+the hooks slide over the catches. The 500 Hz setting: 30-40x.
 """
 
 from __future__ import annotations

@@ -29,17 +29,20 @@ resolved by the next steps; `AssemblyState.penetration_m` counts loaded points o
 Sensor samples at the control rate are the mean over the period's physics steps; the
 physics-rate stream of the last period is `wrench_sensor_physics_rate()`.
 
-Speed (benchmarks/sim_speed.py, one core, CPU time): ~18x real time at 1 kHz on the shared
-dev machine at load average 4.4 (the former flat rim seat: 11.3x in the same conditions),
-~27x with WorldConfig(physics_hz=500, control_hz=100, solver_iterations=20) and 60 g hooks.
-The springs run inside PyBullet (pdControlPlugin) and the per-step Python is a few us. A
-free-air step costs ~25 us, a seated one ~35 us. The seat is one frictionless support point
-(robots/parts.py): with the former flat, frictional rim seat the seated clamp was statically
-indeterminate (the kinematic hand constraint locks the 5 non-axial DoF of the flange/part and
-the 8 seat contacts with friction resist the same DoF), so PGS always ran all 50 iterations
-(remaining residual 1e-3-1e-2, threshold 1e-6), the seated Fx, Fy, Mx, My were whatever split
-it stopped at, and a seated step cost ~3.5x a free-air one. With the point seat the seated
-solve converges in ~10 iterations (residual < 1e-7).
+Speed (benchmarks/sim_speed.py, one core, CPU time): 1.5-1.6x the speed of snap-sim's own
+4-hook scene run as a peer in the same process (the former flat rim seat: 0.82x), i.e.
+17-18x real time at 1 kHz on the shared dev machine at load average 2.7, ~24x projected
+for the quiet machine; ~30-40x with WorldConfig(physics_hz=500, control_hz=100,
+solver_iterations=20) and 60 g hooks. The springs run inside PyBullet (pdControlPlugin); the
+Python per physics step (pose interpolation, constraint update, sensor read) is ~10 us. The
+seat is one frictionless support point (robots/parts.py): with the former flat, frictional
+rim seat the seated clamp was statically indeterminate (the kinematic hand constraint locks
+the 5 non-axial DoF of the flange/part and the 8 seat contacts with friction resist the same
+DoF), so PGS always ran all 50 iterations (remaining residual 1e-3-1e-2, threshold 1e-6),
+the seated Fx, Fy, Mx, My were whatever split it stopped at, and a seated step cost ~3.5x a
+free-air one. With the point seat the seated solve converges in ~10 iterations (residual
+< 1e-7); the contact phase averages ~11 iterations per step, the most (50) while the hooks
+slide over the catches.
 
 Wrench sign convention (pivot.md 4.3): the wrench *exerted on the robot* (the sensor's parent
 side) by the hand and everything touching it: the environment's contact reaction plus the
