@@ -205,9 +205,11 @@ class InLoopRecovery:
         t = ctx.signals.t
         k = len(self.attempts)
         if k > 0:
-            from pivot.waypoints import rpy_from_rot
+            from pivot.waypoints import rpy_near
 
-            start = np.concatenate([self._tcp.position(), rpy_from_rot(self._tcp.rotation())])
+            # the rpy nearest the first waypoint's: the blend must not swing through a half turn
+            wp1_rpy = self._targets.waypoints_W[0, 4:7]
+            start = np.concatenate([self._tcp.position(), rpy_near(self._tcp.rotation(), wp1_rpy)])
             self._targets.retarget(t, start, self.estimate)
         e = self.estimate
         self.attempts.append(AttemptRecord(k, t, len(self._log.time_s),

@@ -103,6 +103,22 @@ def rpy_from_rot(R: np.ndarray) -> np.ndarray:
     )
 
 
+def rpy_near(R: np.ndarray, reference_rpy: Sequence[float]) -> np.ndarray:
+    """The OpenHRP rpy of ``R`` closest to ``reference_rpy`` (rad): of the two equivalent
+    triples (r, p, y) and (r + pi, pi - p, y + pi), each angle wrapped to within pi of the
+    reference, the nearer one. The trajectory blends rpy component-wise, so a start pose given
+    by :func:`rpy_from_rot` near pitch -pi/2 (e.g. a part tilted just past flat: roll and yaw
+    near pi) would otherwise swing the tool through half turns on its way to a waypoint."""
+    ref = np.asarray(reference_rpy, float).reshape(3)
+    r, p, y = rpy_from_rot(np.asarray(R, float))
+    best = None
+    for cand in (np.array([r, p, y]), np.array([r + math.pi, math.pi - p, y + math.pi])):
+        c = ref + (cand - ref + math.pi) % (2 * math.pi) - math.pi
+        if best is None or np.linalg.norm(c - ref) < np.linalg.norm(best - ref):
+            best = c
+    return best
+
+
 def cosine_blend(tau: float) -> float:
     """s = (1 - cos(pi tau)) / 2 for tau clipped to [0, 1]."""
     tau = min(max(tau, 0.0), 1.0)

@@ -287,3 +287,16 @@ def test_online_hook_restarts_its_verifier_on_a_retry():
     times = [r[0] for r in hook.rows]
     assert not any(2.0 <= t < 2.5 for t in times) and times[-1] == pytest.approx(3.495)
     assert hook.verifier.state_times_s[0] == 2.5
+
+
+def test_retry_start_attitude_is_the_rpy_nearest_the_first_waypoint():
+    """A part tilted just past flat reads roll, yaw near pi from rpy_from_rot; the retry's
+    Approach must start from the equivalent triple nearest the waypoint (no half-turn swing)."""
+    from pivot.waypoints import rot_from_rpy, rpy_near
+
+    R = rot_from_rpy(2.989, -1.449, 3.075)
+    near = rpy_near(R, [0.0, -1.3281, 0.0])
+    assert np.allclose(rot_from_rpy(*near), R, atol=1e-12)
+    assert np.all(np.abs(near - [0.0, -1.3281, 0.0]) < 0.4)
+    plain = np.array([0.1, -1.2, -0.2])
+    assert np.allclose(rpy_near(rot_from_rpy(*plain), [0.0, -1.3281, 0.0]), plain)
