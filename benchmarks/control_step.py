@@ -16,7 +16,7 @@ compare the always-solve variants. Prints one JSON line.
 
 Measured 2026-12-13 (shared 2-core machine, load 4-6, Python 3.11): ours_daqp 41 us vs
 pink_daqp 94 us median, ratio_daqp 0.42-0.44 over 6 runs (0.59 before the per-call trimming
-of commit 4675be5 and after); ours_osqp 56 us (ratio_osqp 0.05-0.06).
+from commit 4675be5 on); ours_osqp 56 us (ratio_osqp 0.05-0.06).
 
     pip install '.[bench]' && python benchmarks/control_step.py
 """
