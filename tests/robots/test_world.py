@@ -80,6 +80,21 @@ def test_nominal_insertion_does_not_penetrate(nominal):
     assert np.min(nominal["seat_gap"]) > -0.1 * undercut
 
 
+def test_seated_wrench_is_determinate(nominal, kin):
+    """The cover seats on one frictionless support point (robots/parts.py), so the hand alone
+    holds the non-axial DoF: the seated lateral force of the symmetric straight push is ~0 and
+    the seated wrench does not depend on how long the solver iterates (with the former flat
+    frictional seat it was an arbitrary split, -1.3..+6.9 N, that moved with the count)."""
+    n = 40                                                   # the last 0.2 s
+    w50 = nominal["wrench_world"][-n:].mean(axis=0)
+    assert np.abs(w50[:2]).max() < 0.5                       # N
+    w = SnapWorld(config=WorldConfig(solver_iterations=100))
+    log = run_straight_insertion(w, StraightInsertion(), kin)
+    w.close()
+    w100 = log["wrench_world"][-n:].mean(axis=0)
+    assert np.allclose(w50[:3], w100[:3], atol=0.05) and np.allclose(w50[3:], w100[3:], atol=0.01)
+
+
 def test_lateral_offset_jams(world, kin, nominal):
     world.reset(0)
     log = run_straight_insertion(world, StraightInsertion(offset_m=(-0.003, 0.0)), kin)
