@@ -214,6 +214,8 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--matrices", choices=("taxonomy", "oracle"), default="taxonomy",
                    help="taxonomy source for --protocol (default: our taxonomy)")
     p.add_argument("--folds", type=int, default=5, help="outer folds of --protocol (5)")
+    p.add_argument("--outer-seed", type=int, default=0,
+                   help="seed of the --protocol outer folds (0); other seeds show the spread")
     p.add_argument("--prcbht-profiles", nargs="*", default=None,
                    help="pRCBHT profiles measured beside the verifier in --protocol (default: "
                    "rcbht-2016 shipped-2012 cv; none to skip)")
@@ -254,8 +256,8 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
         raise CommandError(f"--variants: unknown {bad[0]!r}; choose from "
                             f"{', '.join(VARIANTS + OPTIONAL_VARIANTS)}")
     params = {} if args.calibration == "platt" else {"calibration": args.calibration}
-    cfg = ProtocolConfig(outer_folds=args.folds, source=args.matrices, variants=variants,
-                         progress=sys.stderr.isatty(), verifier_params=params)
+    cfg = ProtocolConfig(outer_folds=args.folds, seed=args.outer_seed, source=args.matrices,
+                         variants=variants, progress=sys.stderr.isatty(), verifier_params=params)
     if args.prcbht_profiles is not None:
         cfg.prcbht_profiles = tuple(args.prcbht_profiles)
         cfg.with_prcbht = bool(args.prcbht_profiles)
