@@ -65,8 +65,11 @@ class RecoveryPolicy:
     below this (and below the verifier's own threshold). ``correct``: ``"joint"`` corrects
     every component of the diagnoser's joint estimate that is significant (|estimate| >
     ``significance`` x its sigma; models without a joint estimate fall back to the dominant
-    type), ``"dominant"`` only the diagnosed type's component. ``max_offset``: a diagnosis
-    beyond (dx m, dy m, dyaw rad) — the authors' generator ranges — is implausible: abort.
+    type), ``"dominant"`` only the diagnosed type's component; ``min_correction`` (dx m, dy m,
+    dyaw rad): a non-diagnosed component below it is left alone (our success envelope is about
+    ±2 mm / ±0.01 rad around a nominal on its edge, so a 1 mm correction from a 3-sigma
+    estimate error can move a retry out of it). ``max_offset``: a diagnosis beyond (dx m,
+    dy m, dyaw rad) — the authors' generator ranges — is implausible: abort.
     """
 
     max_retries: int = 2
@@ -76,6 +79,7 @@ class RecoveryPolicy:
     max_failure_p_success: float = 0.05
     correct: str = "joint"
     significance: float = 3.0
+    min_correction: tuple[float, float, float] = (0.0015, 0.0015, 0.015)
     max_offset: tuple[float, float, float] = (0.02, 0.02, 0.5)
 
     def __post_init__(self) -> None:
@@ -96,7 +100,8 @@ class RecoveryPolicy:
         return {"max_retries": self.max_retries, "min_confidence": self.min_confidence,
                 "backoff_m": self.backoff_m, "backoff_s": self.backoff_s,
                 "max_failure_p_success": self.max_failure_p_success, "correct": self.correct,
-                "significance": self.significance, "max_offset": list(self.max_offset)}
+                "significance": self.significance,
+                "min_correction": list(self.min_correction), "max_offset": list(self.max_offset)}
 
 
 @dataclass
@@ -278,8 +283,8 @@ class InLoopRecovery:
                 or not any(joint):
             return tuple(float(v) for v in diag.deviation)  # type: ignore[return-value]
         k = self.policy.significance
-        out = [float(e) if abs(e) > k * float(sg) else 0.0
-               for e, sg in zip(joint, sigma, strict=True)]
+        out = [float(e) if abs(e) > max(k * float(sg), lo) else 0.0
+               for e, sg, lo in zip(joint, sigma, self.policy.min_correction, strict=True)]
         # the diagnosed type's component is always corrected (it passed the confidence bar)
         i = ("x", "y", "yaw").index(diag.type)
         out[i] = float(diag.deviation[i])

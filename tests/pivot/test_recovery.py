@@ -149,6 +149,8 @@ def test_correction_uses_the_significant_components_of_the_joint_estimate():
     assert joint._correction_step(d) == (-0.0052, 0.0, -0.29)  # dy within 3 sigma: kept 0
     dominant = InLoopRecovery(_FixedDiagnoser("x", 0, 1), RecoveryPolicy(correct="dominant"))
     assert dominant._correction_step(d) == (0.0, 0.0, -0.29)
+    small = _diagnosis("yaw", 0.15, 0.9, estimate=(-0.001, -0.001, 0.15), sigma=sigma)
+    assert joint._correction_step(small) == (0.0, 0.0, 0.15)  # 1 mm: below min_correction
     no_joint = _diagnosis("x", 0.006, 0.9)  # a model without a joint estimate
     assert joint._correction_step(no_joint) == (0.006, 0.0, 0.0)
     with pytest.raises(ValueError, match="correct"):
