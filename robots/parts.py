@@ -20,9 +20,10 @@ hulls on child links are inflated by 1 mm, seams cost sharpness, contact points 
   converged (50 of 50 iterations) and the seated Fx, Fy, Mx, My were solver noise (measured
   -1.3..+6.9 N, changing with the iteration count). The point carries only the push along
   the insertion axis: the seated wrench is determinate (lateral force ~0.1 N) and a seated
-  step costs less than half of what it did (~10 solver iterations instead of 50). A cover tilted by
-  more than ~0.13 deg still lands on the rims (friction 0.3), so the pivot and the rim jams
-  work as before, on an edge 0.05 mm lower. `seat_support="rims"` restores the flat rim seat;
+  step costs less than half of what it did (~10 solver iterations instead of 50). A cover
+  tilted by more than ~0.13 deg still lands on the rims (friction 0.3), so the pivot and the
+  rim jams work as before, on an edge 0.05 mm lower. `seat_support="rims"` restores the flat
+  rim seat;
 - the lip is kept (it locates the cover in the rebate and jams on the rim when misaligned),
   made at most rebate width - 0.2 mm thick so that it fits the straightened far rebate, with
   0.1 mm clearance each side;
