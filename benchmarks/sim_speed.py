@@ -148,7 +148,7 @@ def snapsim_reference(repeats: int) -> float | None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--hold", type=float, default=1.0, help="seated hold after the push (s)")
     ap.add_argument("--config", default="{}", help="WorldConfig overrides as JSON")
     args = ap.parse_args()
