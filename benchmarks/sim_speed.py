@@ -18,13 +18,13 @@ the same process (its ratio says how much of the gap is the machine's load), and
 effort from one untimed run (mean PGS iterations per step in free air and in contact, and the
 seated residual).
 
-Measured (one core, CPU time): 17-18x real time at 1 kHz on the shared dev machine at load
-average 2.7, 1.5-1.6x the snap-sim peer (which ran at 10.9-11.1 k steps/s then, 15.1 k on the
-quiet machine: ~24x projected there); the former flat rim seat gave 12.4x quiet (0.82x the
+Measured (one core, CPU time, best of 5): 19-24x real time at 1 kHz on the shared dev machine
+(load average 3-7), 1.4-1.6x the snap-sim peer (24.1x with the peer at 15.5 k steps/s, its
+quiet-machine speed); the former flat rim seat gave 12.4x on the quiet machine (0.82x the
 peer). The seat is one frictionless support point (robots/parts.py), so the seated solve
 converges in ~10 PGS iterations (residual < 1e-7) instead of running all 50 on a statically
 indeterminate clamp; the contact phase averages ~11 iterations per step, most of them while
-the hooks slide over the catches. The 500 Hz setting: 30-40x.
+the hooks slide over the catches. The 500 Hz setting: 30-50x.
 """
 
 from __future__ import annotations

@@ -29,10 +29,10 @@ resolved by the next steps; `AssemblyState.penetration_m` counts loaded points o
 Sensor samples at the control rate are the mean over the period's physics steps; the
 physics-rate stream of the last period is `wrench_sensor_physics_rate()`.
 
-Speed (benchmarks/sim_speed.py, one core, CPU time): 1.5-1.6x the speed of snap-sim's own
+Speed (benchmarks/sim_speed.py, one core, CPU time): 1.4-1.6x the speed of snap-sim's own
 4-hook scene run as a peer in the same process (the former flat rim seat: 0.82x), i.e.
-17-18x real time at 1 kHz on the shared dev machine at load average 2.7, ~24x projected
-for the quiet machine; ~30-40x with WorldConfig(physics_hz=500, control_hz=100,
+19-24x real time at 1 kHz on the shared dev machine (load average 3-7; 24x with the peer at
+its quiet-machine speed); 30-50x with WorldConfig(physics_hz=500, control_hz=100,
 solver_iterations=20) and 60 g hooks. The springs run inside PyBullet (pdControlPlugin); the
 Python per physics step (pose interpolation, constraint update, sensor read) is ~10 us. The
 seat is one frictionless support point (robots/parts.py): with the former flat, frictional
