@@ -70,6 +70,10 @@ class RecoveryPolicy:
     ±2 mm / ±0.01 rad around a nominal on its edge, so a 1 mm correction from a 3-sigma
     estimate error can move a retry out of it). ``max_offset``: a diagnosis beyond (dx m,
     dy m, dyaw rad) — the authors' generator ranges — is implausible: abort.
+    ``backoff_resistance_N``: a back-off that meets this much force against the retreat
+    direction (N, world frame) is pulling on a held part — the hooks snapped, the failure was
+    wrongly sensed: the TCP returns to where the back-off started, holds for ``return_s`` and
+    the run ends (no retry).
     """
 
     max_retries: int = 2
@@ -81,6 +85,8 @@ class RecoveryPolicy:
     significance: float = 3.0
     min_correction: tuple[float, float, float] = (0.0015, 0.0015, 0.015)
     max_offset: tuple[float, float, float] = (0.02, 0.02, 0.5)
+    backoff_resistance_N: float = 15.0
+    return_s: float = 0.5
 
     def __post_init__(self) -> None:
         if self.correct not in ("joint", "dominant"):
@@ -101,7 +107,8 @@ class RecoveryPolicy:
                 "backoff_m": self.backoff_m, "backoff_s": self.backoff_s,
                 "max_failure_p_success": self.max_failure_p_success, "correct": self.correct,
                 "significance": self.significance,
-                "min_correction": list(self.min_correction), "max_offset": list(self.max_offset)}
+                "min_correction": list(self.min_correction), "max_offset": list(self.max_offset),
+                "backoff_resistance_N": self.backoff_resistance_N, "return_s": self.return_s}
 
 
 @dataclass
@@ -122,6 +129,7 @@ class AttemptRecord:
     decision: str = "none"
     reason: str = ""
     decision_time_s: float | None = None
+    resisted: bool = False
 
 
 def attempt_trial(log: Any, start: int, t0_s: float, state_times: list[tuple[str, float]],
@@ -310,13 +318,18 @@ class InLoopRecovery:
         """True when the decision is a retry and the back-off is complete."""
         return _RetryReady(self)
 
+    def backoff_resisted(self, template: RetreatTemplate) -> Predicate:
+        """True ``return_s`` after the back-off met ``backoff_resistance_N`` against its
+        direction; at that first sample it sends ``template`` back to its start pose."""
+        return _BackoffResisted(self, template)
+
     def failure_at_mating_end(self, settle_s: float) -> Predicate:
         """True at the end of Mating (``t_state >= settle_s``) when ``verifier`` judges the
         attempt a failure with P(success) below the policy's bar (computed once)."""
         return _MatingEndFailure(self, float(settle_s))
 
     # -- record ----------------------------------------------------------------------------
-    def to_json(self, automaton: Any = None, t_end_s: float | None = None) -> dict:
+    def to_json(self, automaton: Any = None) -> dict:
         """The run's recovery record (``trial.json`` ``recovery``)."""
         log = self._log
         f = np.linalg.norm(np.asarray(log.wrench_S, float).reshape(-1, 6)[:, :3], axis=1) \
@@ -343,7 +356,8 @@ class InLoopRecovery:
                 "decision_time_s": a.decision_time_s,
                 "peak_force_N": peak(a.log_start, end),
                 "backoff_peak_force_N": peak(a.recover_log_start, nxt)
-                if a.decision == "retry" else None,
+                if a.decision in ("retry", "stop") else None,
+                "backoff_resisted": a.resisted,
             })
         n = len(self.attempts)
         last = self.attempts[-1] if self.attempts else None
@@ -373,10 +387,42 @@ class _RetryReady(Predicate):
     def __call__(self, s: Signals) -> bool:
         r = self.recovery
         return bool(r.attempts) and r.current.decision == "retry" and \
-            s.t_state >= r.policy.backoff_s
+            s.t_state >= r.policy.backoff_s and not r.current.resisted
 
     def describe(self) -> str:
         return f"retry decided and backed off ({self.recovery.policy.backoff_s:g} s)"
+
+
+class _BackoffResisted(Predicate):
+    def __init__(self, recovery: InLoopRecovery, template: RetreatTemplate):
+        self.recovery = recovery
+        self.template = template
+        self._t_hit: float | None = None
+
+    def reset(self) -> None:
+        self._t_hit = None
+
+    def __call__(self, s: Signals) -> bool:
+        r = self.recovery
+        if self._t_hit is None:
+            against = -float(np.dot(np.asarray(s.wrench_W[:3], float),
+                                    self.template.direction_W))
+            if not against > r.policy.backoff_resistance_N:
+                return False
+            self._t_hit = s.t
+            self.template.return_to_start()
+            att = r.current
+            att.resisted = True
+            att.decision = "stop"
+            att.reason = (f"recovery: the back-off met {against:.1f} N against its direction "
+                          f"at {s.t:.3f} s (> {r.policy.backoff_resistance_N:g} N): the part is "
+                          "held, the failure was wrongly sensed; returned to the start pose, "
+                          "no retry")
+            r.stop_reason = att.reason
+        return s.t - self._t_hit >= r.policy.return_s
+
+    def describe(self) -> str:
+        return f"back-off resisted (> {self.recovery.policy.backoff_resistance_N:g} N)"
 
 
 class _MatingEndFailure(Predicate):
@@ -419,20 +465,26 @@ def _states_from_log(r: InLoopRecovery, att: AttemptRecord) -> list[tuple[str, f
 
 
 def recover_state(rig: Rig, recovery: InLoopRecovery, retreat_direction_W: np.ndarray,
-                  retry_state: str = "Approach", name: str = RECOVER) -> State:
+                  retry_state: str = "Approach", name: str = RECOVER,
+                  end_state: str = "End") -> State:
     """The declared ``Recover`` state for any automaton of these templates.
 
     Add it to the state list, send the strategy's failure transitions (or a guard with
     ``target=name``) to it, and give the ``retry_state`` (the automaton's initial state)
     ``on_entry=(recovery.begin_attempt,)``. On entry it diagnoses and decides (an abort goes
     to ``Abort`` at once, with the reason); then it backs off along
-    ``retreat_direction_W`` and goes to ``retry_state``. Not logged in ``R_State.dat``.
+    ``retreat_direction_W`` and goes to ``retry_state`` — unless the back-off meets the
+    policy's resistance (a held part): then it returns to its start pose and goes to
+    ``end_state``. Not logged in ``R_State.dat``.
     """
     p = recovery.policy
+    retreat = RetreatTemplate(rig, retreat_direction_W, p.backoff_m, p.backoff_s)
     return State(
         name,
-        RetreatTemplate(rig, retreat_direction_W, p.backoff_m, p.backoff_s),
-        transitions=[Transition(recovery.retry_ready(), retry_state,
+        retreat,
+        transitions=[Transition(recovery.backoff_resisted(retreat), end_state,
+                                "recovery: back-off resisted, returned"),
+                     Transition(recovery.retry_ready(), retry_state,
                                 "recovery: backed off, retry from Approach")],
         on_entry=(recovery.on_recover,),
         logged=False,

@@ -254,6 +254,7 @@ class RetreatTemplate(TrackingTemplate):
             raise ValueError(f"distance_m >= 0 and duration_s > 0 needed, got {distance_m}, "
                              f"{duration_s}")
         self.direction_W = u / n
+        self.returning = False
         self.distance = float(distance_m)
         self.duration = float(duration_s)
         self._t0: float | None = None
@@ -265,11 +266,18 @@ class RetreatTemplate(TrackingTemplate):
         self._t0 = t
         self._p0 = self.rig.tcp.position().copy()
         self._R0 = self.rig.tcp.rotation().copy()
+        self.returning = False
+
+    def return_to_start(self) -> None:
+        """Stop backing off: the target goes back to the pose where the state was entered."""
+        self.returning = True
 
     def _retreat_target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         from pivot.waypoints import cosine_blend
 
         if self._t0 is None:
             self.enter(t)
+        if self.returning:
+            return self._p0, self._R0
         s = cosine_blend((t - self._t0) / self.duration)
         return self._p0 + s * self.distance * self.direction_W, self._R0

@@ -302,3 +302,38 @@ def test_retry_start_attitude_is_the_rpy_nearest_the_first_waypoint():
     assert np.all(np.abs(near - [0.0, -1.3281, 0.0]) < 0.4)
     plain = np.array([0.1, -1.2, -0.2])
     assert np.allclose(rpy_near(rot_from_rpy(*plain), [0.0, -1.3281, 0.0]), plain)
+
+
+class _SaysFailureOnce:
+    """A stand-in Mating-end verifier: failure (P = 0) on its first call, then success."""
+
+    threshold_ = 0.5
+
+    def __init__(self):
+        self.calls = 0
+
+    def predict_proba(self, trials):
+        self.calls += 1
+        p = 0.0 if self.calls == 1 else 1.0
+        return np.array([[1 - p, p]])
+
+
+@pytest.mark.slow
+def test_a_wrong_failure_verdict_backs_off_into_the_held_part_and_stops():
+    """A failure verdict at the end of Mating enters Recover. On the nominal run (a success the
+    stand-in verifier calls a failure) the diagnosis reads a small x offset confidently and
+    decides a retry, but the back-off pulls on the snapped part: past 15 N against its
+    direction it returns to its start pose and the run ends, no retry — the success stays."""
+    from rcbht.diagnosis import DeviationDiagnoser
+
+    verifier = _SaysFailureOnce()
+    rec = InLoopRecovery(DeviationDiagnoser.load(bundled_diagnoser_path()), RecoveryPolicy(),
+                         verifier=verifier)
+    res = run_trial(TrialConfig(seed=4), recovery=rec)
+    first = res.recovery["attempts"][0]
+    assert verifier.calls == 1 and first["verdict_at_mating_end"]["failed"]
+    assert first["failure_sensed"] == "verifier: failure at the end of Mating"
+    assert first["backoff_resisted"] and first["decision"] == "stop"
+    assert res.end_reason == "recovery: back-off resisted, returned"
+    assert res.outcome == "success" and res.recovery["n_attempts"] == 1
+    assert first["backoff_peak_force_N"] < res.profile.wrench_limit_N
