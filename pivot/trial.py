@@ -449,7 +449,7 @@ def run_trial(
         wrench_S=arrays["wrench_S"],
         tcp_pose_W=arrays["tcp_pose_W"],
         q_cmd=arrays["q_cmd"],
-        recovery=None if recovery is None else recovery.to_json(automaton, t),
+        recovery=None if recovery is None else recovery.to_json(automaton),
     )
     if config.out_dir is not None:
         meta = _trial_meta(result, history)
