@@ -145,21 +145,16 @@ def _validate_run(args: argparse.Namespace) -> str | None:
     return None
 
 
-def _verifier_verdict(folder: Path) -> dict | None:
-    """The bundled pRCBHT verdict on a written trial folder, when rcbht offers one."""
+def _verifier_verdict(folder: Path) -> dict:
+    """The bundled SnapVerifier's verdict on a written trial folder (the default verifier of
+    `rcbht verify`, issue 13); a verifier problem is reported, it never fails the run."""
+    from rcbht.verifier import SnapVerifier
+    from rcbht.verifier_cli import bundled_verifier_path
+
     try:
-        from rcbht import prcbht
-    except ImportError:
-        return None
-    loader = getattr(prcbht, "load_bundled", None) or getattr(prcbht, "bundled_model", None)
-    if loader is None:
-        return None
-    try:
-        model = loader()
-        verdict = model.predict(folder)
+        return SnapVerifier.load(bundled_verifier_path()).verify([folder])[0]
     except Exception as exc:  # noqa: BLE001 - a verifier problem must not fail the run
         return {"error": f"{type(exc).__name__}: {exc}"}
-    return verdict if isinstance(verdict, dict) else {"verdict": str(verdict)}
 
 
 def format_summary(summary: dict, verifier: dict | None) -> str:
@@ -182,13 +177,13 @@ def format_summary(summary: dict, verifier: dict | None) -> str:
     ]
     if verifier is not None:
         if "error" in verifier:
-            lines.append(f"verifier (pRCBHT): unavailable ({verifier['error']})")
+            lines.append(f"verifier (SnapVerifier): unavailable ({verifier['error']})")
         else:
             v = verifier.get("verdict")
             fs = verifier.get("failed_state")
             tail = f", failed in {fs}" if fs else ""
             agree = "  [agrees]" if v == summary["outcome"] else "  [disagrees]"
-            lines.append(f"verifier (pRCBHT): {str(v).upper()}{tail}{agree}")
+            lines.append(f"verifier (SnapVerifier): {str(v).upper()}{tail}{agree}")
     rec = summary.get("recovery")
     if rec is not None:
         for a in rec["attempts"]:
