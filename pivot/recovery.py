@@ -85,7 +85,7 @@ class RecoveryPolicy:
     significance: float = 3.0
     min_correction: tuple[float, float, float] = (0.0015, 0.0015, 0.015)
     max_offset: tuple[float, float, float] = (0.02, 0.02, 0.5)
-    backoff_resistance_N: float = 15.0
+    backoff_resistance_N: float = 25.0
     return_s: float = 0.5
 
     def __post_init__(self) -> None:

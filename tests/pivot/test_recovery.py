@@ -322,7 +322,7 @@ class _SaysFailureOnce:
 def test_a_wrong_failure_verdict_backs_off_into_the_held_part_and_stops():
     """A failure verdict at the end of Mating enters Recover. On the nominal run (a success the
     stand-in verifier calls a failure) the diagnosis reads a small x offset confidently and
-    decides a retry, but the back-off pulls on the snapped part: past 15 N against its
+    decides a retry, but the back-off pulls on the snapped part: past 25 N against its
     direction it returns to its start pose and the run ends, no retry — the success stays."""
     from rcbht.diagnosis import DeviationDiagnoser
 
