@@ -279,6 +279,32 @@ def test_cli_held_out_test_set_and_plot(shared_data, tmp_path, capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
+def test_diagnose_trial_without_the_taxonomy(shared_data, tmp_path):
+    """diagnose_trial reads a folder without running the taxonomy (the default model does not
+    need it) and gives what the prepared-input path gives."""
+    from rcbht.diagnosis import prepare_input
+    from rcbht.trial import read_trial
+
+    root = shared_data / "hiro_sim"
+    dirs = [root / n for n in SMALL[:-1]]
+    model = DeviationDiagnoser(cv_folds=3)
+    X = [model.features(prepare_input(d, taxonomy=False)) for d in dirs]
+    model.fit(np.asarray(X), [parse_deviation_name(d.name) for d in dirs])
+    item = prepare_input(dirs[0], taxonomy=False)
+    assert item.matrices is None and item.approach_start == 0.0
+    direct = model.diagnose_trial(dirs[0])
+    assert direct.to_json() == model.diagnose(item).to_json()
+    # the same log shifted by 20 s, its Approach start given: the same diagnosis
+    trial = read_trial(dirs[0])
+    from dataclasses import replace
+
+    shifted = replace(trial, time_s=trial.time_s + 20.0,
+                      state_times_s=tuple(t + 20.0 for t in trial.state_times_s))
+    again = model.diagnose_trial(shifted, approach_start_s=20.0)
+    assert again.type == direct.type and math.isclose(again.magnitude, direct.magnitude,
+                                                      rel_tol=1e-6, abs_tol=1e-9)
+
+
 def test_cli_bad_model_is_exit_2(shared_data, tmp_path, capsys):
     bad = tmp_path / "m.json"
     bad.write_text('{"format": "other"}')
