@@ -25,15 +25,16 @@ offset. At first contact the offset then decides *when* the part touches. So the
 are the **wrench signature** of that segment (:class:`SignatureSpec`):
 
 * per axis and per 0.1 s bin of the segment, the mean wrench relative to its mean over the
-  0.2 s just before the segment starts (N, N·m, in the log's frame), read only before the
-  first contact (|ΔF| > 0.5 N) and held at its last free-space value afterwards (the contact
-  forces are larger and far less regular than the signature);
+  0.2 s just before the segment starts (N, N·m, in the log's frame), read only in free space
+  (up to 0.05 s before the first contact, |ΔF| > 0.5 N) and held at its last free-space value
+  afterwards (the contact forces are larger and far less regular than the signature);
 * the contact delay: first contact time minus the segment start (s).
 
 Optionally the taxonomy features of the Approach, Rotation and Snap windows
 (:mod:`rcbht.features`, ``taxonomy=True``) and the pRCBHT beliefs (``use_beliefs=True``) are
-appended; measured on both data sets they lower the accuracy (``docs/accuracy.md``), so they
-are off by default.
+appended; measured on both data sets they lower the accuracy or add nothing
+(``docs/accuracy.md``), so they are off by default. The signature is specific to the
+simulator that made the logs: fit the model on logs of the same physics.
 
 The model is small and explainable, linear on standardised features:
 
