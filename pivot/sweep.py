@@ -34,6 +34,7 @@ import signal
 import socket
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -621,6 +622,33 @@ class _Interrupt:
         self.notify = notify
 
 
+_POLL_S = 0.2
+"""How often the local driver looks up from its running trials (to see a Ctrl-C)."""
+
+
+@contextmanager
+def _counting_sigint(interrupt: _Interrupt):
+    """While running, the first Ctrl-C only counts (running trials finish, no new ones start),
+    the second raises KeyboardInterrupt. A handler, not a caught KeyboardInterrupt: the latter
+    can land inside the executor's own machinery and be swallowed there."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_sigint(signum, frame) -> None:
+        interrupt.count += 1
+        if interrupt.count > 1:
+            raise KeyboardInterrupt
+        interrupt.notify("interrupted: finishing the running trial(s); Ctrl-C again to "
+                         "abandon them")
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_local(runner: TrialRunner, specs: Sequence[TrialSpec], workers: int,
               on_result: OnResult, interrupt: _Interrupt) -> None:
     """Run trials in a spawn-context ProcessPoolExecutor, at most ``workers`` in flight.
@@ -630,6 +658,12 @@ def run_local(runner: TrialRunner, specs: Sequence[TrialSpec], workers: int,
     crashed and the others are not lost.
     """
     todo = list(specs)[::-1]  # a stack: pop() gives index order
+    with _counting_sigint(interrupt):
+        _run_todo(runner, todo, workers, on_result, interrupt)
+
+
+def _run_todo(runner: TrialRunner, todo: list[TrialSpec], workers: int, on_result: OnResult,
+              interrupt: _Interrupt) -> None:
     while todo:
         suspects = _run_pool(runner, todo, workers, on_result, interrupt)
         if interrupt.count:
@@ -650,19 +684,14 @@ def _run_pool(runner: TrialRunner, todo: list[TrialSpec], workers: int, on_resul
     try:
         while todo or running:
             while todo and len(running) < workers and not interrupt.count:
-                spec = todo.pop()
-                running[pool.submit(execute_trial, runner, spec)] = spec
+                try:
+                    future = pool.submit(execute_trial, runner, todo[-1])
+                except BrokenProcessPool:  # a worker died since the last look
+                    return sorted(running.values(), key=lambda s: s.index)
+                running[future] = todo.pop()
             if not running:
                 break
-            try:
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-            except KeyboardInterrupt:
-                interrupt.count += 1
-                if interrupt.count > 1:
-                    raise
-                interrupt.notify(f"interrupted: finishing {len(running)} running trial(s); "
-                                 "Ctrl-C again to abandon them")
-                continue
+            done, _ = wait(running, timeout=_POLL_S, return_when=FIRST_COMPLETED)
             broken = False
             for future in done:
                 spec = running.pop(future)
