@@ -27,15 +27,14 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from pivot.sweep import SweepError, read_manifest, usual_file_mode, write_atomic
+from pivot.sweep import SweepError, read_manifest, write_atomic
+from rcbht.writers import save_figure_atomic
 
 AXES = (("dx_m", "dx [mm]", 1e3), ("dy_m", "dy [mm]", 1e3), ("dyaw_rad", "dyaw [deg]",
                                                              180.0 / math.pi))
@@ -274,17 +273,7 @@ def plot_envelope(points: Sequence[tuple[float, float, float, str, int]],
     fig.suptitle(f"Success envelope: {len(values)} trials, {n_fail} failures; "
                  f"{len(wrong)} of {len(verdicts)} test verdicts disagree", fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.chmod(tmp, usual_file_mode())
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
-    return path
+    return save_figure_atomic(fig, path, 120)
 
 
 @dataclass
@@ -448,17 +437,7 @@ def plot_envelope_pair(a_rows: Sequence[dict], b_rows: Sequence[dict], box, path
             ax.grid(alpha=0.3)
         row_axes[0].legend(loc="best", fontsize=7)
     fig.tight_layout()
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.chmod(tmp, usual_file_mode())
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
-    return path
+    return save_figure_atomic(fig, path, 110)
 
 
 def format_comparison(cmp: EnvelopeComparison) -> str:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from rcbht.writers import save_figure_atomic
+
 _COMPONENTS = (("dx", 1000.0, "mm"), ("dy", 1000.0, "mm"), ("dyaw", 1000.0, "mrad"))
 _TYPES = ("x", "y", "yaw")
 
@@ -51,9 +53,4 @@ def plot_cross_validation(rows: Sequence[Mapping], path: str | Path,
     fig.suptitle(f"deviation diagnosis, {title}: type right in {n_ok} of "
                  f"{len(rows)} trials", fontsize=10)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure_atomic(fig, path, dpi)

@@ -35,6 +35,7 @@ import numpy as np
 
 from rcbht.state_llbs import LLBTrial
 from rcbht.training import TrainingError
+from rcbht.writers import save_figure_atomic
 
 BASELINES = ("state_file_four_times", "state_file_at_least_four", "original_rule", "our_rule",
              "longer_than_20s")
@@ -426,12 +427,7 @@ def plot_confusion(report: EvaluationReport, path: Path) -> Path:
         ba = report.methods[name]["overall"]["balanced_accuracy"]
         ax.set_title(f"{name}\nbal. acc. {_f(ba)}", fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure_atomic(fig, path, 110)
 
 
 # ---------------------------------------------------------------------------------------------

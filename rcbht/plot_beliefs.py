@@ -15,22 +15,11 @@ import numpy as np
 
 from rcbht.prcbht import BeliefTrace
 from rcbht.state_llbs import AXES, PROB_LLBS, STATES
+from rcbht.writers import save_figure_atomic
 
 LLB_COLOURS = {"FX": "tab:blue", "CT": "tab:red", "PS": "tab:green", "PL": "tab:olive",
                "SH": "tab:purple", "AL": "tab:orange"}
 STATE_COLOURS = {"Rotation": "magenta", "Snap": "tab:blue", "Mating": "black"}
-
-
-def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
 
 
 def _pyplot():
@@ -76,7 +65,7 @@ def plot_llb_beliefs(trace: BeliefTrace, path: str | Path) -> Path:
     if handles:
         fig.legend(handles, labels, loc="upper center", ncol=6, bbox_to_anchor=(0.5, 0.975))
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    return _save(fig, path)
+    return save_figure_atomic(fig, path, 100)
 
 
 def plot_hlb_beliefs(trace: BeliefTrace, thresholds: Mapping[str, float], window: int,
@@ -114,4 +103,4 @@ def plot_hlb_beliefs(trace: BeliefTrace, thresholds: Mapping[str, float], window
     ax.set_title(title, fontsize=9)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure_atomic(fig, path, 100)

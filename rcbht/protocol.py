@@ -32,7 +32,7 @@ import numpy as np
 
 from rcbht.features import FeatureExtractor, TaxonomyMatrices, feature_names
 from rcbht.verifier import SnapVerifier, parse_label
-from rcbht.writers import write_atomic
+from rcbht.writers import save_figure_atomic, write_atomic
 
 SPLITS = ("hiro_sim", "real_hiro")
 VARIANTS = ("full", "no_state_features", "mating_cut", "equal_length")
@@ -761,11 +761,7 @@ def write_plots(report: Mapping, out_dir: Path) -> list[Path]:
         axc.set_title(f"{split}: confusion [{first}], n={m['n']}")
         fig.tight_layout()
         path = out_dir / f"verifier_{split.replace(':', '_')}.png"
-        tmp = path.with_name(f".{path.name}.tmp.png")
-        fig.savefig(tmp, dpi=90)
-        plt.close(fig)
-        tmp.replace(path)
-        paths.append(path)
+        paths.append(save_figure_atomic(fig, path, 90))
     return paths
 
 

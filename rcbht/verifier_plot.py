@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+from rcbht.writers import save_figure_atomic
+
 
 def plot_verdict(result: Mapping, path: str | Path, dpi: int = 100) -> Path:
     """PNG with (left) P(success) knowing the states up to Rotation, Snap, Mating, and
@@ -44,9 +46,4 @@ def plot_verdict(result: Mapping, path: str | Path, dpi: int = 100) -> Path:
     else:
         ax1.axis("off")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure_atomic(fig, path, dpi)

@@ -57,6 +57,26 @@ def write_atomic(path: str | os.PathLike, text: str) -> Path:
     return path
 
 
+def save_figure_atomic(fig, path: str | os.PathLike, dpi: int = 100) -> Path:
+    """Save a matplotlib figure as PNG like :func:`write_atomic` (temporary file, rename, usual
+    mode, parent folders created) and close it."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi)
+        os.chmod(tmp, _usual_file_mode())
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+    return path
+
+
 def write_json_atomic(path: str | os.PathLike, obj) -> Path:
     """:func:`write_atomic` of ``obj`` as plain JSON (indent 1, ASCII, final newline): the
     format of the model files."""
