@@ -186,17 +186,6 @@ class TrialResult:
 # ---------------------------------------------------------------------------------------------
 
 
-def approach_target_fn(
-    profile: PivotProfile,
-    start_xyz_rpy: np.ndarray,
-    deviation: Deviation,
-    waypoints_W: np.ndarray,
-) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
-    """t -> (TCP position m, rotation) in W along the waypoints, with the deviation blended
-    in over the last segment and carried by the hold (pivot.md §7)."""
-    return ApproachTargets(profile, start_xyz_rpy, deviation, waypoints_W).approach
-
-
 class ApproachTargets:
     """The Approach and Snap targets of one trial, re-planned by a retry.
 
@@ -258,22 +247,6 @@ class ApproachTargets:
 
     def insertion(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self._p_hold, self._R_flat
-
-
-def insertion_target_fn(
-    approach_target: Callable[[float], tuple[np.ndarray, np.ndarray]],
-    waypoints_W: np.ndarray,
-    deviation: Deviation,
-) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
-    """The Snap target: the Approach's final (deviated) TCP position with the part flat
-    (pitch -pi/2) and the deviation's yaw; constant in time."""
-    p_hold, _ = approach_target(float(waypoints_W[-1, 0]) + 1.0)
-    R_flat = rot_z(deviation.dyaw_rad) @ rot_from_rpy(0.0, -math.pi / 2, 0.0)
-
-    def target(t: float) -> tuple[np.ndarray, np.ndarray]:
-        return p_hold, R_flat
-
-    return target
 
 
 def _failed_state(outcome: str, history: Sequence[tuple[str, float]]) -> str | None:

@@ -35,7 +35,9 @@ def test_box_active_set_is_exact_on_random_problems():
         assert x is not None and _kkt_ok(P, c, lo, hi, x)
 
 
-def test_solver_failure_is_recovered_by_the_fallback(panda, monkeypatch):
+def _compound_at_a_binding_limit(panda):
+    """Posture subject to pose with joint 0 just below its upper limit and both tasks pulling
+    past it: (compound, q)."""
     eff = panda.effector
     q = panda.home.copy()
     q[0] = eff.position_upper[0] - 1e-4
@@ -46,6 +48,12 @@ def test_solver_failure_is_recovered_by_the_fallback(panda, monkeypatch):
     q_ref[0] += 1.0
     compound = subject_to(posture_controller(eff, q_ref, gain=5.0),
                           pose_controller(eff, panda.tip, target, gain=5.0), mode="task")
+    return compound, q
+
+
+def test_solver_failure_is_recovered_by_the_fallback(panda, monkeypatch):
+    eff = panda.effector
+    compound, q = _compound_at_a_binding_limit(panda)
     reference = QPResolver(eff).step(compound, q)
     qp = QPResolver(eff)
     monkeypatch.setattr(qp, "_solve_qp", lambda *a: (None, "maximum iterations reached"))
@@ -82,15 +90,7 @@ def test_osqp_problem_is_built_once_and_agrees_with_daqp(panda):
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_one_shot_qpsolvers_path_matches_the_persistent_one(panda, solver):
     eff = panda.effector
-    q = panda.home.copy()
-    q[0] = eff.position_upper[0] - 1e-4
-    panda.model.update(q)
-    target = panda.model.frame_pose(panda.tip)
-    target.translation = target.translation + np.array([0.0, -0.03, -0.03])
-    q_ref = eff.positions(q)
-    q_ref[0] += 1.0
-    compound = subject_to(posture_controller(eff, q_ref, gain=5.0),
-                          pose_controller(eff, panda.tip, target, gain=5.0), mode="task")
+    compound, q = _compound_at_a_binding_limit(panda)
     a = QPResolver(eff, solver=solver).step(compound, q)
     b = QPResolver(eff, solver=solver, persistent=False).step(compound, q)
     assert a.ok and b.ok and a.solved and b.solved
