@@ -140,6 +140,11 @@ def _validate_run(args: argparse.Namespace) -> str | None:
         Deviation(args.dx, args.dy, args.dyaw)
     except ValueError as exc:
         return f"deviation: {exc}"
+    if args.online_max_belief is not None:
+        if args.online_abort is None:
+            return "--online-max-belief: needs --online-abort STATE"
+        if not 0.0 <= args.online_max_belief <= 1.0:
+            return f"--online-max-belief: a belief within [0, 1], got {args.online_max_belief:g}"
     if args.out is not None and args.out.exists():
         return f"--out {args.out}: exists already (choose a new folder)"
     return None

@@ -255,6 +255,10 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
     if bad:
         raise CommandError(f"--variants: unknown {bad[0]!r}; choose from "
                             f"{', '.join(VARIANTS + OPTIONAL_VARIANTS)}")
+    if args.folds < 2:
+        raise CommandError(f"--folds: at least 2 outer folds, got {args.folds}")
+    if not 0 <= args.outer_seed < 2**32:
+        raise CommandError(f"--outer-seed: a seed within [0, 2**32), got {args.outer_seed}")
     params = {} if args.calibration == "platt" else {"calibration": args.calibration}
     cfg = ProtocolConfig(outer_folds=args.folds, seed=args.outer_seed, source=args.matrices,
                          variants=variants, progress=sys.stderr.isatty(), verifier_params=params)

@@ -46,6 +46,13 @@ def test_cli_bad_recover_options_exit_2_and_write_nothing(tmp_path, capsys):
     assert main(["run", "--recover", "--recover-verifier", str(tmp_path / "none.json"),
                  "--out", str(out)]) == 2
     assert "none.json" in capsys.readouterr().err
+    assert main(["run", "--recover", "--min-confidence", "1.5", "--out", str(out)]) == 2
+    assert "min_confidence" in capsys.readouterr().err
+    assert main(["run", "--online", "--online-abort", "Snap", "--online-max-belief", "2",
+                 "--out", str(out)]) == 2
+    assert "--online-max-belief" in capsys.readouterr().err
+    assert main(["run", "--online-max-belief", "0.3", "--out", str(out)]) == 2
+    assert "needs --online-abort" in capsys.readouterr().err
     assert not out.exists()
     sweep = tmp_path / "sweep"
     assert main(["sweep", "--out", str(sweep), "--n", "1", "--recover", "--diagnoser",

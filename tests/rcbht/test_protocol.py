@@ -80,3 +80,17 @@ def test_shared_manifests_groups(shared_data):
     assert a.group == b.group
     real = load_split(shared_data, "real_hiro")
     assert len(real) == 67
+
+
+@pytest.mark.parametrize("option, value", [("--folds", "1"), ("--outer-seed", "-1")])
+def test_protocol_bad_folds_or_seed_is_one_line_exit_2(tmp_path, capsys, option, value):
+    from rcbht.cli import main
+
+    (tmp_path / "split").mkdir()
+    (tmp_path / "split" / "manifest.csv").write_text("trial_id,label\n")
+    out = tmp_path / "out"
+    assert main(["evaluate", "--protocol", "--shared", str(tmp_path), "--splits", "split",
+                 option, value, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert option in err and len(err.splitlines()) == 1
+    assert not out.exists()
