@@ -498,6 +498,8 @@ class ProtocolConfig:
     # "cv" chooses its setting by an inner CV and costs ~30 s per fold.
     prcbht_profiles: tuple[str, ...] = ("rcbht-2016", "shipped-2012", "cv")
     progress: bool = True
+    # trial ids left out of the shared splits (e.g. a label the data README calls doubtful)
+    exclude: tuple[str, ...] = ()
 
 
 def _variant_params(variant: str, base: Mapping) -> dict:
@@ -513,6 +515,14 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
     source = MatrixSource(config.source)
     extractor = SnapVerifier(**config.verifier_params)._extractor()
     records = {s: load_split(data_root, s) for s in splits}
+    if config.exclude:
+        known = {r.trial_id for recs in records.values() for r in recs}
+        unknown = [t for t in config.exclude if t not in known]
+        if unknown:
+            raise ValueError(f"exclude: no trial {unknown[0]!r} in the splits "
+                             f"{', '.join(splits)}")
+        records = {s: [r for r in recs if r.trial_id not in config.exclude]
+                   for s, recs in records.items()}
     for sweep in sweeps:
         records[f"sweep:{Path(sweep).name}"] = load_sweep(Path(sweep))
     report: dict = {"config": {**config.__dict__, "variants": list(config.variants)},
@@ -660,6 +670,9 @@ HEADER = ("| method | n | balanced acc. | accuracy | Brier | TP / FN / TN / FP "
 
 def report_markdown(report: Mapping) -> str:
     lines = []
+    excluded = report["config"].get("exclude") or ()
+    if excluded:
+        lines.append(f"Left out (--exclude): {', '.join(excluded)}\n")
     for split, rep in report["splits"].items():
         lines.append(f"#### {split}: protocol (a), grouped nested CV "
                      f"({rep['n']} trials, {rep['n_groups']} groups)\n")

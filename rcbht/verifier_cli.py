@@ -224,6 +224,9 @@ def add_protocol_options(p: argparse.ArgumentParser) -> None:
                    "(default: these) and prcbht_features (slow)")
     p.add_argument("--calibration", default="platt", choices=("platt", "isotonic", "auto"),
                    help="--protocol: the SnapVerifier's probability calibration (default platt)")
+    p.add_argument("--exclude", action="append", default=[], metavar="TRIAL_ID",
+                   help="--protocol: leave this shared trial out (repeatable; e.g. a label "
+                   "the data README calls doubtful)")
     p.add_argument("--floor", type=float, nargs=2, action="append", default=[],
                    metavar=("SPLIT_INDEX", "MIN_BACC"),
                    help="exit 1 if the verifier's balanced accuracy (no_state_features "
@@ -237,6 +240,7 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
         VARIANTS,
         ProtocolConfig,
         attach_labels,
+        load_split,
         report_markdown,
         run_protocol,
         shared_data_root,
@@ -261,10 +265,16 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
         raise CommandError(f"--outer-seed: a seed within [0, 2**32), got {args.outer_seed}")
     params = {} if args.calibration == "platt" else {"calibration": args.calibration}
     cfg = ProtocolConfig(outer_folds=args.folds, seed=args.outer_seed, source=args.matrices,
-                         variants=variants, progress=sys.stderr.isatty(), verifier_params=params)
+                         variants=variants, progress=sys.stderr.isatty(), verifier_params=params,
+                         exclude=tuple(args.exclude))
     if args.prcbht_profiles is not None:
         cfg.prcbht_profiles = tuple(args.prcbht_profiles)
         cfg.with_prcbht = bool(args.prcbht_profiles)
+    if args.exclude:
+        known = {r.trial_id for s in splits for r in load_split(root, s)}
+        unknown = [t for t in args.exclude if t not in known]
+        if unknown:
+            raise CommandError(f"--exclude: no trial {unknown[0]!r} in {', '.join(splits)}")
     report = run_protocol(root, cfg, splits, [Path(s) for s in args.sweep])
     attach_labels(report, root)
     md = report_markdown(report)

@@ -94,3 +94,31 @@ def test_protocol_bad_folds_or_seed_is_one_line_exit_2(tmp_path, capsys, option,
     err = capsys.readouterr().err.strip()
     assert option in err and len(err.splitlines()) == 1
     assert not out.exists()
+
+
+def test_protocol_unknown_exclude_is_one_line_exit_2(tmp_path, capsys):
+    from rcbht.cli import main
+
+    (tmp_path / "split").mkdir()
+    (tmp_path / "split" / "manifest.csv").write_text("trial_id,label\nT1,success\n")
+    out = tmp_path / "out"
+    assert main(["evaluate", "--protocol", "--shared", str(tmp_path), "--splits", "split",
+                 "--exclude", "T2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--exclude" in err and "'T2'" in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.shared
+def test_protocol_exclude_leaves_the_trial_out(shared_data):
+    from rcbht.protocol import ProtocolConfig, run_protocol
+
+    doubtful = "SIMS__20160911-2136-SideApproach-S"
+    cfg = ProtocolConfig(outer_folds=2, variants=("no_state_features",), with_prcbht=False,
+                         prcbht_profiles=(), progress=False, exclude=(doubtful,))
+    report = run_protocol(shared_data, cfg, ("hiro_sim",))
+    assert report["splits"]["hiro_sim"]["n"] == 139
+    assert report["config"]["exclude"] == (doubtful,)
+    with pytest.raises(ValueError, match="exclude: no trial 'nope'"):
+        run_protocol(shared_data, ProtocolConfig(exclude=("nope",), progress=False),
+                     ("hiro_sim",))
