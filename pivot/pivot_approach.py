@@ -9,10 +9,11 @@
         Insertion     the cover pivots flat about the TCP (the pivot edge) at the Rotation's
                       rate while the force controller keeps pressing (10 N)
         -> SubInsertion (not logged)  when the part is flat (pitch_W < -1.567)
-        SubInsertion  compliant push (40 N along the vertical, x, y and attitude held)
+        SubInsertion  compliant push (25 N along the vertical, x, y and attitude held)
         -> Mating     on the snap event: the filtered Fz_W falls faster than 1000 N/s (the
                       paper's snap impulse), or the push holds its force for 1 s (seated)
-    Mating    (π_MAT: hold, no controller)
+    Mating    (π_MAT: hold, no controller; profile ``paper-pull-test``: a retention check,
+               the TCP rises 2.5 mm and returns within 0.6 s, see PullTestTemplate)
         -> End        after the settle time (1.0 s, the original's mating2EndTime)
 
 Timeouts (a flag in the original, pivot.md §1.5, §10.12) end a trial that cannot progress:
@@ -52,6 +53,7 @@ from pivot.templates import (
     GuardedPushTemplate,
     HoldTemplate,
     HybridInsertionTemplate,
+    PullTestTemplate,
     Rig,
     TargetFn,
     TrackingTemplate,
@@ -172,13 +174,21 @@ def pivot_approach(
         )
     else:
         sub_template = ForceMomentTemplate(rig, p.subinsertion)
+    if p.mating_pull_test_m > 0:
+        if not p.mating_pull_test_s <= p.mating_settle_s:
+            raise ValueError(f"mating_pull_test_s: the retention check must end within Mating "
+                             f"(mating_settle_s {p.mating_settle_s} s), got "
+                             f"{p.mating_pull_test_s}")
+        mating_template = PullTestTemplate(rig, p.mating_pull_test_m, p.mating_pull_test_s)
+    else:
+        mating_template = HoldTemplate(rig)
     states = [
         State("Approach", TrackingTemplate(rig, approach_target), approach_tr,
               on_entry=() if recovery is None else (recovery.begin_attempt,)),
         State("Rotation", ForceMomentTemplate(rig, p.rotation), rotation_tr),
         State("Snap", snap_template, snap_tr),
         State("SubInsertion", sub_template, subinsertion_tr, logged=False),
-        State("Mating", HoldTemplate(rig), mating_tr),
+        State("Mating", mating_template, mating_tr),
         State(END, HoldTemplate(rig), logged=False, terminal=True),
     ]
     if recovery is not None:

@@ -123,6 +123,10 @@ class PivotProfile:
     snap_timeout_s: float = 6.0  # no snap event within this time -> End (failure)
     # -- Mating (π_MAT): hold and settle, pivot.md §1.2, §1.4
     mating_settle_s: float = 1.0  # mating2EndTime
+    # Mating's retention check (ours, beyond the paper: 0 = hold, as the paper): lift the TCP
+    # this far and back within mating_pull_test_s; see pivot.templates.PullTestTemplate
+    mating_pull_test_m: float = 0.0
+    mating_pull_test_s: float = 0.6
     # -- sensing, pivot.md §4.5-4.6
     filter_ba: tuple[tuple[float, ...], tuple[float, ...]] = BUTTER2_9HZ5
     force_noise_N: float = 0.0  # uniform ±, off by default (pivot.md §10.7)
@@ -163,8 +167,9 @@ OUR_PHYSICS = (
     "unlogged SubInsertion. In our box-geometry parts the near hooks meet their land at ~4 "
     "deg of tilt, where a force/moment pivot about the wrist swings them 0.3-0.5 mm outward "
     "onto the land corner (measured). So Insertion pivots the cover flat about the TCP "
-    "(the pivot edge) with x, y held (hybrid pose/force), and SubInsertion pushes with 40 N "
-    "vertically: the 4-hook push needs ~42 N peak (robots' straight insertion).",
+    "(the pivot edge) with x, y held (hybrid pose/force), and SubInsertion pushes with 25 N "
+    "vertically (the far pair has passed its land during the pivot; robots' straight "
+    "4-hook insertion needs ~42 N peak).",
     "SubInsertion attitude 0.002 rad (0.1 deg) past flat, near edge down: the authors' "
     "Mating shows the near side loaded (My > 0 in all their successes); 0.1 deg stays "
     "inside the ground truth's seat tilt tolerance (0.35 deg).",
@@ -209,7 +214,18 @@ CODE_2016 = PivotProfile(
     ),
 )
 
-PROFILES: dict[str, PivotProfile] = {p.name: p for p in (PAPER, CODE_2016)}
+PAPER_PULL_TEST = PAPER.replace(
+    name="paper-pull-test",
+    description=(
+        PAPER.description + " Plus a retention check in Mating (ours): the TCP rises 2.5 mm "
+        "and returns within 0.6 s, so an engaged cover pulls on the wrist and one that is not "
+        "rises with the hand."
+    ),
+    mating_pull_test_m=0.0025,
+    mating_pull_test_s=0.6,
+)
+
+PROFILES: dict[str, PivotProfile] = {p.name: p for p in (PAPER, CODE_2016, PAPER_PULL_TEST)}
 DEFAULT_PROFILE = "paper"
 
 

@@ -120,7 +120,7 @@ class SweepPlan:
     dy_range_m: tuple[float, float] = (0.0, 0.0)
     dyaw_range_rad: tuple[float, float] = (0.0, 0.0)
     seed: int = 0
-    strategy: dict | None = None  # e.g. the recovery options; in sweep.json only when set
+    strategy: dict | None = None  # profile / recovery options; in sweep.json only when set
 
     def __post_init__(self) -> None:
         if self.n < 1:
@@ -241,12 +241,15 @@ class PivotTrialRunner:
         pivot_trial.run_trial(config, recovery=recovery)
 
     def strategy(self) -> dict | None:
-        """The recovery options for ``sweep.json`` (None without recovery)."""
-        if not self.recover:
-            return None
-        return {"recover": True, "max_retries": self.max_retries,
-                "diagnoser": self.diagnoser or "bundled", "min_confidence": self.min_confidence,
-                "recover_verifier": self.recover_verifier}
+        """The profile (when not the default ``paper``) and recovery options for
+        ``sweep.json``, so a re-run with other ones is refused (None: paper, no recovery)."""
+        out: dict = {} if self.profile == "paper" else {"profile": self.profile}
+        if self.recover:
+            out.update({"recover": True, "max_retries": self.max_retries,
+                        "diagnoser": self.diagnoser or "bundled",
+                        "min_confidence": self.min_confidence,
+                        "recover_verifier": self.recover_verifier})
+        return out or None
 
 
     def check(self, plan: SweepPlan) -> None:
@@ -427,10 +430,12 @@ class SweepFolder:
             except (OSError, json.JSONDecodeError) as exc:
                 raise SweepError(f"{plan_path}: unreadable sweep file ({exc})") from None
             # A random sweep can be extended with a larger --n; anything else must match.
-            keys = [k for k in wanted if k != "n" or self.plan.mode == "grid"]
-            diff = [k for k in keys if found.get(k) != wanted[k]]
+            # (keys of both: a strategy recorded here but not asked is a difference too)
+            keys = [k for k in {**found, **wanted} if k != "n" or self.plan.mode == "grid"]
+            diff = [k for k in keys if found.get(k) != wanted.get(k)]
             if diff:
-                detail = ", ".join(f"{k}: {found.get(k)!r} here, {wanted[k]!r} asked" for k in diff)
+                detail = ", ".join(f"{k}: {found.get(k)!r} here, {wanted.get(k)!r} asked"
+                                   for k in diff)
                 raise SweepError(f"{self.root} holds another sweep ({detail}); "
                                  "use a new --out or the same arguments")
         if not plan_path.exists() or json.loads(plan_path.read_text()) != wanted:

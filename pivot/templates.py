@@ -15,6 +15,7 @@ the QP under joint limits and integrates it onto the commanded angles.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -236,6 +237,48 @@ class GuardedPushTemplate(TrackingTemplate):
         p, R = self._xy_target(t)
         z = max(self._z0 - self.speed * (t - self._t0), float(p[2]) - self.depth)
         return np.array([p[0], p[1], z]), R
+
+
+class PullTestTemplate(TrackingTemplate):
+    """π_MAT with a retention check: from the pose where the state finds it, the TCP rises
+    ``lift_m`` along W's z and comes back (cosine profile up over the first half of
+    ``duration_s``, down over the second), attitude held, then holds that pose.
+
+    The lift first relaxes the wrist spring's seated push and then pulls: a cover whose hooks
+    engaged catches on the catch ledges and the wrist reads the pull (~ -12 N on Fz_W with
+    2.5 mm on our cell); a cover that is not engaged (resting on the rim, hooks on their
+    lands) rises with the hand and the wrist reads its weight only. On the way back the
+    push returns, so a snapped cover ends seated as before."""
+
+    def __init__(self, rig: Rig, lift_m: float = 0.0025, duration_s: float = 0.6,
+                 gain_per_cycle: float = 0.8):
+        if not (math.isfinite(lift_m) and lift_m >= 0):
+            raise ValueError(f"lift_m: must be a finite length >= 0 (m), got {lift_m}")
+        if not (math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"duration_s: must be > 0 (s), got {duration_s}")
+        self.lift = float(lift_m)
+        self.duration = float(duration_s)
+        self._t0: float | None = None
+        self._p0 = np.zeros(3)
+        self._R0 = np.eye(3)
+        super().__init__(rig, self._pull_target, gain_per_cycle=gain_per_cycle)
+
+    def enter(self, t: float) -> None:
+        self._t0 = t
+        self._p0 = self.rig.tcp.position().copy()
+        self._R0 = self.rig.tcp.rotation().copy()
+
+    def lift_at(self, t: float) -> float:
+        """Height of the TCP target above the entry pose at time ``t`` (m)."""
+        from pivot.waypoints import cosine_blend
+
+        u = (t - self._t0) / self.duration if self._t0 is not None else 0.0
+        return self.lift * cosine_blend(2.0 * u if u < 0.5 else 2.0 - 2.0 * u)
+
+    def _pull_target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if self._t0 is None:
+            self.enter(t)
+        return self._p0 + np.array([0.0, 0.0, self.lift_at(t)]), self._R0
 
 
 class RetreatTemplate(TrackingTemplate):

@@ -355,3 +355,21 @@ def test_sweep_command_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, 
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not list((tmp_path).glob("s/trial_*"))
+
+
+def test_sweep_json_records_a_non_default_profile_and_a_rerun_with_another_is_refused(tmp_path):
+    from pivot.sweep import PivotTrialRunner
+
+    assert PivotTrialRunner().strategy() is None
+    assert PivotTrialRunner(profile="paper-pull-test").strategy() == {
+        "profile": "paper-pull-test"}
+    both = PivotTrialRunner(profile="paper-pull-test", recover=True).strategy()
+    assert both["profile"] == "paper-pull-test" and both["recover"] is True
+    out = tmp_path / "s"
+    plan = SweepPlan(**{**PLAN.__dict__, "n": 2})
+    pulled = SweepPlan(**{**plan.__dict__, "strategy": {"profile": "paper-pull-test"}})
+    run_sweep(pulled, out, runner=FakeTrial(), progress=False)
+    assert json.loads((out / "sweep.json").read_text())["strategy"] == {
+        "profile": "paper-pull-test"}
+    with pytest.raises(SweepError, match="holds another sweep"):
+        run_sweep(plan, out, runner=FakeTrial(), progress=False)
