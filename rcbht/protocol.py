@@ -387,20 +387,29 @@ def outer_splits(records: Sequence[TrialRecord], n_splits: int, seed: int):
         np.zeros(len(y)), y, g))
 
 
-def _fit_predict_verifier(params: Mapping, feats: VariantFeatures, y, groups, train, test):
-    """Fit a SnapVerifier on the readable training trials; P(success) for the test trials."""
+def _fit_predict_verifier(params: Mapping, feats: VariantFeatures, y, groups, train, test,
+                          failed_states: Sequence[str | None]):
+    """Fit a SnapVerifier (and its failed-state head, from the training failures' known
+    failed states) on the readable training trials; for the test trials: P(success), the
+    per-state beliefs, the cut and the failed state each one is given."""
     tr = np.array([i for i in train if feats.ok[i]])
     verifier = SnapVerifier(**params)
-    verifier.fit_features({n: feats.prefix[n][tr] for n in (2, 3, 4)}, y[tr], groups[tr])
+    verifier.fit_features({n: feats.prefix[n][tr] for n in (2, 3, 4)}, y[tr], groups[tr],
+                          failed_states=[failed_states[i] for i in tr])
     proba = np.zeros(len(test))
+    beliefs = np.zeros((len(test), 3))
+    named: list[str | None] = ["Rotation"] * len(test)  # unreadable: stopped before Snap
     okt = feats.ok[test]
     if okt.any():
-        proba[okt] = verifier.predict_proba_features(feats.prefix[4][test][okt])[:, 1]
-    beliefs = np.zeros((len(test), 3))
-    if okt.any():
+        X = feats.prefix[4][test][okt]
+        proba[okt] = verifier.predict_proba_features(X)[:, 1]
         beliefs[okt] = verifier.state_beliefs_features(
             {n: feats.prefix[n][test][okt] for n in (2, 3, 4)})
-    return proba, beliefs, verifier.threshold_
+        names = verifier.failed_states_features(
+            X, _reached(X), beliefs[okt], proba[okt] >= verifier.threshold_)
+        for j, name in zip(np.flatnonzero(okt), names, strict=True):
+            named[j] = name
+    return proba, beliefs, verifier.threshold_, named
 
 
 def _fit_predict_with_prcbht(params: Mapping, profile: str, feats: VariantFeatures, y, groups,
@@ -437,18 +446,24 @@ def _failed_state_accuracy(records, verifier_pred, failed_named) -> dict:
             "accuracy": correct / len(idx) if idx else None}
 
 
-def _name_failed_states(feats: VariantFeatures, beliefs, proba, cuts):
+def _reached(X_full: np.ndarray) -> np.ndarray:
+    """Which of Approach, Rotation, Snap, Mating each trial reached (rows of full features)."""
     names = feature_names()
-    i_reached = [names.index(f"{s}.reached") for s in ("Approach", "Rotation", "Snap", "Mating")]
+    cols = [names.index(f"{s}.reached") for s in ("Approach", "Rotation", "Snap", "Mating")]
+    return np.asarray(X_full)[:, cols] > 0.5
+
+
+def _name_failed_states(feats: VariantFeatures, beliefs, proba, cuts):
+    """The rule's failed state (no learned head): see `SnapVerifier.failed_state_from`."""
     out = []
+    reached = _reached(feats.prefix[4])
     for k in range(len(proba)):
         if not feats.ok[k]:
             out.append("Rotation")
             continue
         helper = SnapVerifier(threshold=float(cuts[k]))
         helper.threshold_ = float(cuts[k])
-        reached = [bool(feats.prefix[4][k, i] > 0.5) for i in i_reached]
-        out.append(helper.failed_state_from(reached, beliefs[k], proba[k] >= cuts[k]))
+        out.append(helper.failed_state_from(reached[k], beliefs[k], proba[k] >= cuts[k]))
     return out
 
 
@@ -548,6 +563,9 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
                 " tested with the model trained on the shared splits")
             continue
         folds = outer_splits(recs, config.outer_folds, config.seed)
+        # known failed states of the failures (shared manifests, sweep ground truth) teach the
+        # verifier's failed-state head inside each fold
+        failed_states = [r.failed_state if r.label == 0 else None for r in recs]
         split_rep: dict = {"n": len(recs), "n_groups": int(len(np.unique(groups))),
                            "equal_length_s": min(r.t_last for r in recs), "variants": {}}
         for variant in config.variants:
@@ -559,13 +577,17 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
             length_p = np.zeros(len(recs))
             prc = {prof: np.zeros(len(recs), int) for prof in config.prcbht_profiles}
             prc_err: dict[str, str] = {}
+            named: list[str | None] = [None] * len(recs)
             for train, test in folds:
                 if variant == "prcbht_features":
                     p, b, cut = _fit_predict_with_prcbht(
                         params, config.prcbht_profiles[0] if config.prcbht_profiles
                         else "rcbht-2016", feats, y, groups, train, test)
                 else:
-                    p, b, cut = _fit_predict_verifier(params, feats, y, groups, train, test)
+                    p, b, cut, names = _fit_predict_verifier(params, feats, y, groups, train,
+                                                             test, failed_states)
+                    for i, name in zip(test, names, strict=True):
+                        named[i] = name
                 proba[test], beliefs[test], cuts[test] = p, b, cut
                 length_p[test] = _length_only(feats.lengths_s, y, train, test)
                 if config.with_prcbht and variant == "full":
@@ -574,7 +596,8 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
                         if err:
                             prc_err[prof] = err
             pred = (proba >= cuts).astype(int)
-            named = _name_failed_states(feats, beliefs, proba, cuts)
+            if variant == "prcbht_features":
+                named = _name_failed_states(feats, beliefs, proba, cuts)
             methods = {
                 "SnapVerifier": summarise(recs, pred, proba),
                 "recording length only (LR on log length)": summarise(
@@ -629,21 +652,27 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
         ytr = np.array([r.label for r in recs_tr])
         gtr = np.array([r.group + 100000 * k for k, s in enumerate(shared)
                         for r in records[s]])
+        fstr = [r.failed_state if r.label == 0 else None for r in recs_tr]
         v = SnapVerifier(**config.verifier_params).fit_features(
-            {n: prefix[n][ok] for n in (2, 3, 4)}, ytr[ok], gtr[ok])
+            {n: prefix[n][ok] for n in (2, 3, 4)}, ytr[ok], gtr[ok],
+            failed_states=[f for f, k in zip(fstr, ok, strict=True) if k])
         for name in sweep_names:
             fs, rs = feats_for(name, "full"), records[name]
             proba = np.zeros(len(rs))
             beliefs = np.zeros((len(rs), 3))
+            named: list[str | None] = ["Rotation"] * len(rs)
             if fs.ok.any():
-                proba[fs.ok] = v.predict_proba_features(fs.prefix[4][fs.ok])[:, 1]
+                X = fs.prefix[4][fs.ok]
+                proba[fs.ok] = v.predict_proba_features(X)[:, 1]
                 beliefs[fs.ok] = v.state_beliefs_features(
                     {n: fs.prefix[n][fs.ok] for n in (2, 3, 4)})
+                for j, fsn in zip(np.flatnonzero(fs.ok), v.failed_states_features(
+                        X, _reached(X), beliefs[fs.ok], proba[fs.ok] >= v.threshold_),
+                        strict=True):
+                    named[j] = fsn
             pred = (proba >= v.threshold_).astype(int)
-            cuts = np.full(len(rs), v.threshold_)
             res = summarise(rs, pred, proba)
-            res["failed_state"] = _failed_state_accuracy(
-                rs, pred, _name_failed_states(fs, beliefs, proba, cuts))
+            res["failed_state"] = _failed_state_accuracy(rs, pred, named)
             report["cross_domain"][f"{' + '.join(shared)} -> {name}"] = {
                 "SnapVerifier": res, "chosen": v.candidate_}
     return report
