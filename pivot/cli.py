@@ -99,7 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="approach-target yaw about the vertical, rad (default 0)")
     run.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
     run.add_argument("--profile", default="paper",
-                     help="parameter profile: paper (default) or code-2016")
+                     help="parameter profile: paper (default), code-2016, or paper-pull-test "
+                     "(paper plus a retention check in Mating)")
     run.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
     run.add_argument("--video", action="store_true", help="also write run.gif (slower)")
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
