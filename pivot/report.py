@@ -135,8 +135,12 @@ def evaluate_sweep(
     seed: int = 0,
     out_dir: Path | str | None = None,
     progress: bool | None = None,
+    feature_states: Sequence[str] | None = None,
 ) -> SweepReport:
-    """Split the sweep's finished trials, fit the verifier, verify the test part, write files."""
+    """Split the sweep's finished trials, fit the verifier, verify the test part, write files.
+
+    ``feature_states``: the automaton states whose window features the verifier reads (None:
+    all four; see ``rcbht.verifier.SnapVerifier``)."""
     from rcbht.verifier import SnapVerifier
 
     sweep_dir = Path(sweep_dir)
@@ -153,7 +157,7 @@ def evaluate_sweep(
 
     # The report scores accuracy: with calibrated probabilities its Bayes cut is 0.5 (the
     # verifier's default cut, the training success rate, maximises balanced accuracy instead).
-    model = SnapVerifier(random_state=seed, threshold=0.5)
+    model = SnapVerifier(random_state=seed, threshold=0.5, feature_states=feature_states)
     # the simulator's failed state of the training trials teaches the failed-state head
     model.fit([folders[i] for i in train_idx], [outcomes[i] for i in train_idx],
               failed_states=[usable[i]["failed_state"] or None for i in train_idx])
@@ -172,7 +176,8 @@ def evaluate_sweep(
     confusion = {t: {s: sum(1 for v in verdicts if v.outcome == t and v.verdict == s)
                      for s in ("success", "failure")} for t in ("success", "failure")}
     report = SweepReport(
-        sweep_dir=str(sweep_dir), model=f"SnapVerifier ({model.candidate_})",
+        sweep_dir=str(sweep_dir), model=f"SnapVerifier ({model.candidate_})" + (
+            f", features of {' '.join(feature_states)}" if feature_states else ""),
         n_trials=len(rows), n_excluded=len(rows) - len(usable), n_train=len(train_idx),
         n_test=len(test_idx), n_test_failures=truth.count("failure"),
         failure_share=round(outcomes.count("failure") / len(outcomes), 4),
@@ -503,6 +508,12 @@ def add_report_arguments(parser) -> None:
                         help="where to write the report (default SWEEP_DIR/report)")
     parser.add_argument("--json", action="store_true",
                         help="no progress bar; print the figures as one JSON line")
+    parser.add_argument("--feature-states", nargs="+", default=None, metavar="STATE",
+                        choices=("Approach", "Rotation", "Snap", "Mating"),
+                        help="the verifier reads only these states' window features (default: "
+                        "all four). In a deterministic simulator the earlier states encode the "
+                        "deviation, hence the outcome; with --profile paper-pull-test sweeps, "
+                        "Mating alone holds the contact evidence")
     parser.add_argument("--compare", type=Path, default=None, metavar="SWEEP_DIR2",
                         help="instead of the verifier report: both envelopes side by side "
                         "(SWEEP_DIR nominal, SWEEP_DIR2 e.g. the same plan with --recover), "
@@ -536,7 +547,8 @@ def report_command(args) -> int:
         if getattr(args, "box", None) is not None:
             raise SweepError("--box needs --compare")
         report = evaluate_sweep(args.sweep_dir, test_fraction=args.test_fraction, seed=args.seed,
-                                out_dir=args.out, progress=False if args.json else None)
+                                out_dir=args.out, progress=False if args.json else None,
+                                feature_states=args.feature_states)
     except (SweepError, TrialFormatError) as exc:
         print(f"snapsense report: error: {exc}", file=sys.stderr)
         return 2

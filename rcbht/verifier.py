@@ -33,6 +33,7 @@ from rcbht.features import (
     TaxonomyMatrices,
     feature_group,
     feature_names,
+    feature_state,
 )
 from rcbht.writers import write_atomic
 
@@ -549,6 +550,10 @@ class SnapVerifier:
     profile: taxonomy profile of `rcbht.taxonomy.analyze` (default rcbht-2016).
     prcbht_profile: None (default), or a pRCBHT profile whose per-state beliefs and SVL
         verdicts become features (group "prcbht"; out-of-fold for the training trials).
+    feature_states: the automaton states whose window features the model reads (None,
+        default: all four). In a deterministic simulator the free-space Approach (and, less,
+        Rotation) encodes the deviation and so the outcome of a sweep: ("Snap", "Mating")
+        makes the verdict rest on the contact evidence only (issue 7).
     calibration: how the chosen model's out-of-fold scores become P(success): "platt"
         (default; sigmoid(a·s + b)), "isotonic" (a monotone step map, each step shrunk
         towards the class prior by one pseudo-trial), or "auto" (whichever has the lower
@@ -568,6 +573,7 @@ class SnapVerifier:
         profile: str | None = None,
         prcbht_profile: str | None = None,
         calibration: str = "platt",
+        feature_states: Sequence[str] | None = None,
     ) -> None:
         self.model_type = model_type
         self.lr_Cs = lr_Cs
@@ -580,6 +586,7 @@ class SnapVerifier:
         self.profile = profile
         self.prcbht_profile = prcbht_profile
         self.calibration = calibration
+        self.feature_states = feature_states
 
     # -- helpers
     def get_params(self) -> dict:
@@ -596,6 +603,8 @@ class SnapVerifier:
             "profile": self.profile,
             "prcbht_profile": self.prcbht_profile,
             "calibration": self.calibration,
+            "feature_states": None if self.feature_states is None
+            else list(self.feature_states),
         }
 
     def _extractor(self) -> FeatureExtractor:
@@ -606,7 +615,14 @@ class SnapVerifier:
 
     def _columns(self) -> np.ndarray:
         names = self._all_names()
-        keep = [self.use_state_features or feature_group(n) != "state_file" for n in names]
+        if self.feature_states is not None:
+            bad = [st for st in self.feature_states if st not in STATES]
+            if bad or not self.feature_states:
+                raise ValueError(f"feature_states: a non-empty subset of {', '.join(STATES)}, "
+                                 f"got {list(self.feature_states)}")
+        keep = [(self.use_state_features or feature_group(n) != "state_file")
+                and (self.feature_states is None or feature_state(n) is None
+                     or feature_state(n) in self.feature_states) for n in names]
         return np.flatnonzero(keep)
 
     def _candidates(self) -> list[Candidate]:
@@ -928,6 +944,7 @@ class SnapVerifier:
             caps_s=p["caps_s"], use_state_features=p["use_state_features"],
             threshold=p["threshold"], random_state=p["random_state"], profile=p["profile"],
             prcbht_profile=p.get("prcbht_profile"), calibration=p.get("calibration", "platt"),
+            feature_states=p.get("feature_states"),
         )
         names = model._all_names()
         if data["feature_names"] != [names[i] for i in data["columns"]]:

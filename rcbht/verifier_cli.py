@@ -100,6 +100,10 @@ def add_verifier_train_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calibration", default="platt", choices=("platt", "isotonic", "auto"),
                    help="(verifier) probability calibration of the out-of-fold scores "
                    "(default platt; auto = the lower held-out Brier of platt and isotonic)")
+    p.add_argument("--feature-states", nargs="+", default=None, metavar="STATE",
+                   choices=("Approach", "Rotation", "Snap", "Mating"),
+                   help="(verifier) read only these states' window features (default: all "
+                   "four; e.g. Mating for sweeps run with the retention check)")
 
 
 def _failed_states_for(labels: dict, names: list[str]) -> list[str | None] | None:
@@ -136,7 +140,8 @@ def cmd_train_verifier(args: argparse.Namespace) -> int:
     model = SnapVerifier(model_type=getattr(args, "verifier_model", "auto"),
                          use_state_features=not getattr(args, "no_state_features", False),
                          random_state=getattr(args, "seed", 0),
-                         calibration=getattr(args, "calibration", "platt"))
+                         calibration=getattr(args, "calibration", "platt"),
+                         feature_states=getattr(args, "feature_states", None))
     try:
         model.fit([mats[i] for i in keep],
                   ["success" if labels[dirs[i].name].success else "failure" for i in keep],

@@ -90,3 +90,15 @@ def test_report_command_json_and_bad_input(fake_sweep, tmp_path, capsys):
     assert "no sweep manifest" in err and err.count("\n") == 1
     assert _report_cli([str(fake_sweep), "--test-fraction", "1.5"]) == 2
     assert "--test-fraction" in capsys.readouterr().err
+
+
+def test_report_feature_states_reach_the_verifier(fake_sweep, tmp_path, capsys):
+    from rcbht.features import feature_state
+
+    assert _report_cli([str(fake_sweep), "--out", str(tmp_path / "r"), "--json",
+                        "--feature-states", "Snap", "Mating"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["model"].endswith("features of Snap Mating")
+    saved = json.loads((tmp_path / "r" / "model.json").read_text())
+    assert saved["params"]["feature_states"] == ["Snap", "Mating"]
+    assert {feature_state(n) for n in saved["feature_names"]} <= {"Snap", "Mating", None}

@@ -349,3 +349,24 @@ def test_optional_prcbht_feature_group_round_trip(synthetic, tmp_path):
     loaded = SnapVerifier.load(model.save(tmp_path / "with_prcbht.json"))
     np.testing.assert_array_equal(model.predict_proba(trials), loaded.predict_proba(trials))
     assert loaded.predict(trials) == ["success", "failure"]
+
+
+def test_feature_states_keep_only_those_states_windows_and_round_trip(synthetic, tmp_path):
+    from rcbht.features import feature_state
+
+    mats = synthetic["mats"]
+    model = SnapVerifier(model_type="logistic_regression", inner_folds=4, random_state=1,
+                         feature_states=("Snap", "Mating"))
+    model.fit([mats[p] for p in synthetic["train"]], synthetic["labels"])
+    states = {feature_state(n) for n in model.feature_names_}
+    assert states == {"Snap", "Mating", None}  # None: trial-level features
+    trials = [mats[p] for p in (synthetic["ok"], synthetic["jam"])]
+    p = model.predict_proba_features(model.features(trials))[:, 1]
+    assert p[0] > model.threshold_ > p[1]  # the jam shows in Snap and Mating
+    loaded = SnapVerifier.load(model.save(tmp_path / "m.json"))
+    assert loaded.feature_states == ["Snap", "Mating"]
+    np.testing.assert_array_equal(p, loaded.predict_proba_features(loaded.features(trials))[:, 1])
+    for bad in ((), ("Seated",)):
+        with pytest.raises(ValueError, match="feature_states"):
+            SnapVerifier(feature_states=bad).fit([mats[p] for p in synthetic["train"]],
+                                                 synthetic["labels"])
