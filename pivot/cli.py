@@ -151,16 +151,30 @@ def _validate_run(args: argparse.Namespace) -> str | None:
     return None
 
 
-def _verifier_verdict(folder: Path) -> dict:
-    """The bundled SnapVerifier's verdict on a written trial folder (the default verifier of
-    `rcbht verify`, issue 13); a verifier problem is reported, it never fails the run."""
+#: SnapVerifier of runs with Mating's retention check: trained on our 600-trial
+#: ``paper-pull-test`` sweep, reading the Mating window only (docs/accuracy.md, issue 7).
+PULL_TEST_VERIFIER = Path(__file__).resolve().parent / "models" / "verifier_pull_test.json"
+PULL_TEST_VERIFIER_COMMAND = (
+    "snapsense sweep --out sweeps/s600p --n 600 --random --dx-range -0.002 0.002 "
+    "--dy-range -0.002 0.002 --dyaw-range -0.008 0.008 --seed 17 --workers 2 "
+    "--profile paper-pull-test && rcbht train --model-type verifier sweeps/s600p "
+    "--feature-states Mating --out pivot/models/verifier_pull_test.json")
+
+
+def _verifier_verdict(folder: Path, pull_test: bool = False) -> dict:
+    """A SnapVerifier's verdict on a written trial folder; a verifier problem is reported, it
+    never fails the run. Runs with the retention check get :data:`PULL_TEST_VERIFIER`, the
+    others the bundled verifier of `rcbht verify` (issue 13: the authors' trials)."""
     from rcbht.verifier import SnapVerifier
     from rcbht.verifier_cli import bundled_verifier_path
 
+    path = PULL_TEST_VERIFIER if pull_test else bundled_verifier_path()
     try:
-        return SnapVerifier.load(bundled_verifier_path()).verify([folder])[0]
+        verdict = SnapVerifier.load(path).verify([folder])[0]
     except Exception as exc:  # noqa: BLE001 - a verifier problem must not fail the run
         return {"error": f"{type(exc).__name__}: {exc}"}
+    verdict["model"] = path.name
+    return verdict
 
 
 def format_summary(summary: dict, verifier: dict | None) -> str:
@@ -189,7 +203,8 @@ def format_summary(summary: dict, verifier: dict | None) -> str:
             fs = verifier.get("failed_state")
             tail = f", failed in {fs}" if fs else ""
             agree = "  [agrees]" if v == summary["outcome"] else "  [disagrees]"
-            lines.append(f"verifier (SnapVerifier): {str(v).upper()}{tail}{agree}")
+            lines.append(f"verifier (SnapVerifier, {verifier.get('model', 'bundled')}): "
+                         f"{str(v).upper()}{tail}{agree}")
     rec = summary.get("recovery")
     if rec is not None:
         for a in rec["attempts"]:
@@ -277,7 +292,8 @@ def run_command(args: argparse.Namespace) -> int:
     summary = result.summary()
     if hook is not None:
         summary["online"] = _online_summary(hook, result)
-    verifier = _verifier_verdict(result.folder) if result.folder else None
+    verifier = (_verifier_verdict(result.folder, result.profile.mating_pull_test_m > 0)
+                if result.folder else None)
     if verifier is not None:
         summary["verifier"] = verifier
     if args.json:

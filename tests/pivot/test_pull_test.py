@@ -4,6 +4,10 @@ snapped cover seated."""
 
 from __future__ import annotations
 
+import contextlib
+import io
+import json
+
 import numpy as np
 import pytest
 
@@ -59,16 +63,46 @@ def test_pull_longer_than_mating_is_refused():
         run_trial(TrialConfig(profile=profile, max_time_s=0.1))
 
 
-def test_engaged_cover_pulls_on_the_wrist_and_one_on_the_rim_does_not():
-    seated = run_trial(TrialConfig(seed=0, profile="paper-pull-test"))
-    assert seated.outcome == "success"  # the check leaves the snapped cover seated
-    assert _mating_min_fz(seated) < -8.0
-    on_rim = run_trial(TrialConfig(profile="paper-pull-test", **LIP_ON_RIM))
-    assert on_rim.outcome == "failure" and on_rim.failed_state == "Mating"
-    assert on_rim.ground_truth["seat_gap_m"] > 0.001
-    assert _mating_min_fz(on_rim) > -3.0
+@pytest.fixture(scope="module")
+def pulled(tmp_path_factory):
+    """`snapsense run --profile paper-pull-test --json` of the nominal run and of the
+    lip-on-rim trial: (printed summary, trial folder) of each."""
+    from pivot.cli import main
+
+    runs = {}
+    for name, kw in (("seated", {"seed": 0}), ("on_rim", LIP_ON_RIM)):
+        folder = tmp_path_factory.mktemp(name) / "trial"
+        argv = ["run", "--out", str(folder), "--profile", "paper-pull-test", "--json"]
+        for key, value in kw.items():
+            argv += [f"--{key}", repr(value)]
+        capture = io.StringIO()
+        with contextlib.redirect_stdout(capture):
+            assert main(argv) == 0
+        runs[name] = (json.loads(capture.getvalue().strip().splitlines()[-1]), folder)
+    return runs
+
+
+def _logged_mating_min_fz(folder) -> float:
+    wrench = np.loadtxt(folder / "R_Torques.dat")
+    t_mating = float(np.loadtxt(folder / "R_State.dat", delimiter=";").ravel()[3])
+    return float(wrench[wrench[:, 0] >= t_mating, 3].min())
+
+
+def test_engaged_cover_pulls_on_the_wrist_and_one_on_the_rim_does_not(pulled):
+    seated, seated_dir = pulled["seated"]
+    assert seated["outcome"] == "success"  # the check leaves the snapped cover seated
+    assert _logged_mating_min_fz(seated_dir) < -8.0
+    on_rim, on_rim_dir = pulled["on_rim"]
+    assert on_rim["outcome"] == "failure" and on_rim["failed_state"] == "Mating"
+    assert _logged_mating_min_fz(on_rim_dir) > -3.0
     # without the check both hold the same seated push: the wrench cannot tell them apart
     plain = run_trial(TrialConfig(**LIP_ON_RIM))
-    t = plain.time_s
-    assert plain.outcome == "failure"
-    assert plain.wrench_W[t >= dict(plain.state_times)["Mating"], 2].min() > 20.0
+    assert plain.outcome == "failure" and plain.ground_truth["seat_gap_m"] > 0.001
+    assert _mating_min_fz(plain) > 20.0
+
+
+def test_snapsense_run_judges_pull_test_runs_with_the_retention_check_model(pulled):
+    for name, truth in (("seated", "success"), ("on_rim", "failure")):
+        verifier = pulled[name][0]["verifier"]
+        assert verifier["model"] == "verifier_pull_test.json"
+        assert verifier["verdict"] == truth
