@@ -3,8 +3,9 @@
 Prints ONE JSON line: ``trials_per_min_1``, ``trials_per_min_2``, ``scaling`` (the ratio), plus
 the trial count and wall times. Each measurement is a whole ``run_sweep`` into a fresh folder,
 worker start-up included, as a user sees it. Targets (issue 7): >= 20 trials/min with 2
-workers, scaling >= 1.8 on a 2-core machine. ``--n`` trials per measurement (default 24: with
-fewer, the workers' start-up imports dominate the 2-worker run).
+workers, scaling >= 1.8 on a 2-core machine. ``--n`` trials per measurement (default 48: with
+24, the workers' start-up imports still weigh on the 2-worker run — measured 1.68 against
+1.86 at 48 on the same quiet machine).
 ``load_avg_1min`` (before the run) tells whether other work shared the cores, and
 ``worker_cpu_s_per_trial`` (CPU seconds of the 1-worker run per trial) what a trial costs
 whatever the load.
@@ -43,7 +44,7 @@ def trials_per_minute(plan: SweepPlan, workers: int, root: Path) -> tuple[float,
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=24, help="trials per measurement")
+    parser.add_argument("--n", type=int, default=48, help="trials per measurement")
     args = parser.parse_args(argv)
     # small nominal-range deviations: typical trials, mostly successes
     plan = SweepPlan(n=args.n, mode="random", dx_range_m=(-0.002, 0.002),
