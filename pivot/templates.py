@@ -239,7 +239,32 @@ class GuardedPushTemplate(TrackingTemplate):
         return np.array([p[0], p[1], z]), R
 
 
-class PullTestTemplate(TrackingTemplate):
+class EntryPoseOffsetTemplate(TrackingTemplate):
+    """A TCP target offset from the pose where the state finds it (position in W, m),
+    attitude held; a subclass gives the offset as a function of time, :meth:`offset_W`."""
+
+    def __init__(self, rig: Rig, gain_per_cycle: float = 0.8):
+        self._t0: float | None = None
+        self._p0 = np.zeros(3)
+        self._R0 = np.eye(3)
+        super().__init__(rig, self._offset_target, gain_per_cycle=gain_per_cycle)
+
+    def enter(self, t: float) -> None:
+        self._t0 = t
+        self._p0 = self.rig.tcp.position().copy()
+        self._R0 = self.rig.tcp.rotation().copy()
+
+    def offset_W(self, t: float) -> np.ndarray:
+        """The target's offset from the entry position at time ``t`` (W, m)."""
+        raise NotImplementedError
+
+    def _offset_target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if self._t0 is None:
+            self.enter(t)
+        return self._p0 + self.offset_W(t), self._R0
+
+
+class PullTestTemplate(EntryPoseOffsetTemplate):
     """π_MAT with a retention check: from the pose where the state finds it, the TCP rises
     ``lift_m`` along W's z and comes back (cosine profile up over the first half of
     ``duration_s``, down over the second), attitude held, then holds that pose.
@@ -258,15 +283,7 @@ class PullTestTemplate(TrackingTemplate):
             raise ValueError(f"duration_s: must be > 0 (s), got {duration_s}")
         self.lift = float(lift_m)
         self.duration = float(duration_s)
-        self._t0: float | None = None
-        self._p0 = np.zeros(3)
-        self._R0 = np.eye(3)
-        super().__init__(rig, self._pull_target, gain_per_cycle=gain_per_cycle)
-
-    def enter(self, t: float) -> None:
-        self._t0 = t
-        self._p0 = self.rig.tcp.position().copy()
-        self._R0 = self.rig.tcp.rotation().copy()
+        super().__init__(rig, gain_per_cycle)
 
     def lift_at(self, t: float) -> float:
         """Height of the TCP target above the entry pose at time ``t`` (m)."""
@@ -275,13 +292,11 @@ class PullTestTemplate(TrackingTemplate):
         u = (t - self._t0) / self.duration if self._t0 is not None else 0.0
         return self.lift * cosine_blend(2.0 * u if u < 0.5 else 2.0 - 2.0 * u)
 
-    def _pull_target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        if self._t0 is None:
-            self.enter(t)
-        return self._p0 + np.array([0.0, 0.0, self.lift_at(t)]), self._R0
+    def offset_W(self, t: float) -> np.ndarray:
+        return np.array([0.0, 0.0, self.lift_at(t)])
 
 
-class RetreatTemplate(TrackingTemplate):
+class RetreatTemplate(EntryPoseOffsetTemplate):
     """Recover's back-off: from the pose where the state finds it, the TCP moves
     ``distance_m`` along ``direction_W`` (unit vector in W) over ``duration_s`` with the
     waypoints' cosine profile, attitude held, under the pose controller (the automaton's
@@ -300,27 +315,20 @@ class RetreatTemplate(TrackingTemplate):
         self.returning = False
         self.distance = float(distance_m)
         self.duration = float(duration_s)
-        self._t0: float | None = None
-        self._p0 = np.zeros(3)
-        self._R0 = np.eye(3)
-        super().__init__(rig, self._retreat_target, gain_per_cycle=gain_per_cycle)
+        super().__init__(rig, gain_per_cycle)
 
     def enter(self, t: float) -> None:
-        self._t0 = t
-        self._p0 = self.rig.tcp.position().copy()
-        self._R0 = self.rig.tcp.rotation().copy()
+        super().enter(t)
         self.returning = False
 
     def return_to_start(self) -> None:
         """Stop backing off: the target goes back to the pose where the state was entered."""
         self.returning = True
 
-    def _retreat_target(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def offset_W(self, t: float) -> np.ndarray:
         from pivot.waypoints import cosine_blend
 
-        if self._t0 is None:
-            self.enter(t)
         if self.returning:
-            return self._p0, self._R0
+            return np.zeros(3)
         s = cosine_blend((t - self._t0) / self.duration)
-        return self._p0 + s * self.distance * self.direction_W, self._R0
+        return s * self.distance * self.direction_W

@@ -46,7 +46,7 @@ def test_lift_rises_to_its_height_at_half_time_and_returns():
     assert lifts[0] == 0.0 and lifts[2] == pytest.approx(0.0025)
     assert lifts[1] == pytest.approx(0.00125) and lifts[3] == pytest.approx(0.00125)
     assert lifts[4] == pytest.approx(0.0, abs=1e-15) and lifts[5] == 0.0
-    p, R = template._pull_target(10.3)
+    p, R = template._offset_target(10.3)
     assert np.allclose(p, [0.1, 0.2, 0.3025]) and np.allclose(R, np.eye(3))
 
 
