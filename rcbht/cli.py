@@ -194,8 +194,16 @@ SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 """Registration functions, one per subcommand (add yours here)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one line and exit code 2 (its subcommands'
+    parsers are of the same class)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rcbht",
         description="Relative-Change-Based Hierarchical Taxonomy of force-torque logs")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)

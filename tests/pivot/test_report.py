@@ -102,3 +102,7 @@ def test_report_feature_states_reach_the_verifier(fake_sweep, tmp_path, capsys):
     saved = json.loads((tmp_path / "r" / "model.json").read_text())
     assert saved["params"]["feature_states"] == ["Snap", "Mating"]
     assert {feature_state(n) for n in saved["feature_names"]} <= {"Snap", "Mating", None}
+    with pytest.raises(SystemExit) as exc:  # argparse: one line, exit 2
+        _report_cli([str(fake_sweep), "--feature-states", "Seated"])
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2 and "--feature-states" in err

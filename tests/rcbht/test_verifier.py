@@ -370,3 +370,14 @@ def test_feature_states_keep_only_those_states_windows_and_round_trip(synthetic,
         with pytest.raises(ValueError, match="feature_states"):
             SnapVerifier(feature_states=bad).fit([mats[p] for p in synthetic["train"]],
                                                  synthetic["labels"])
+
+
+def test_cli_unknown_feature_state_is_one_line_exit_2(tmp_path, capsys):
+    from rcbht.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--model-type", "verifier", str(tmp_path), "--feature-states", "Seated",
+              "--out", str(tmp_path / "m.json")])
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2 and "--feature-states" in err and "'Seated'" in err
+    assert len(err.splitlines()) == 1 and not (tmp_path / "m.json").exists()
