@@ -29,6 +29,7 @@ from controlbasis.model import RobotModel
 from controlbasis.potentials import ForcePotential, MomentPotential, PosePotential
 from controlbasis.sensors import FrameSensor, WrenchSensor
 from pivot.profiles import StateGains
+from pivot.waypoints import cosine_blend
 
 
 @dataclass
@@ -287,8 +288,6 @@ class PullTestTemplate(EntryPoseOffsetTemplate):
 
     def lift_at(self, t: float) -> float:
         """Height of the TCP target above the entry pose at time ``t`` (m)."""
-        from pivot.waypoints import cosine_blend
-
         u = (t - self._t0) / self.duration if self._t0 is not None else 0.0
         return self.lift * cosine_blend(2.0 * u if u < 0.5 else 2.0 - 2.0 * u)
 
@@ -326,8 +325,6 @@ class RetreatTemplate(EntryPoseOffsetTemplate):
         self.returning = True
 
     def offset_W(self, t: float) -> np.ndarray:
-        from pivot.waypoints import cosine_blend
-
         if self.returning:
             return np.zeros(3)
         s = cosine_blend((t - self._t0) / self.duration)

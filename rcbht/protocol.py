@@ -501,6 +501,10 @@ def _prcbht_predict(feats: VariantFeatures, y, train, test,
 # ---- the protocol --------------------------------------------------------------------------
 
 
+class ProtocolInputError(ValueError):
+    """Bad protocol input (one line, for the CLI), e.g. an --exclude id no split holds."""
+
+
 @dataclass
 class ProtocolConfig:
     outer_folds: int = 5
@@ -534,8 +538,8 @@ def run_protocol(data_root: Path, config: ProtocolConfig, splits: Sequence[str] 
         known = {r.trial_id for recs in records.values() for r in recs}
         unknown = [t for t in config.exclude if t not in known]
         if unknown:
-            raise ValueError(f"exclude: no trial {unknown[0]!r} in the splits "
-                             f"{', '.join(splits)}")
+            raise ProtocolInputError(f"--exclude: no trial {unknown[0]!r} in "
+                                     f"{', '.join(splits)}")
         records = {s: [r for r in recs if r.trial_id not in config.exclude]
                    for s, recs in records.items()}
     for sweep in sweeps:

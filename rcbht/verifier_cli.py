@@ -244,8 +244,8 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
         SPLITS,
         VARIANTS,
         ProtocolConfig,
+        ProtocolInputError,
         attach_labels,
-        load_split,
         report_markdown,
         run_protocol,
         shared_data_root,
@@ -275,12 +275,10 @@ def cmd_evaluate_protocol(args: argparse.Namespace) -> int:
     if args.prcbht_profiles is not None:
         cfg.prcbht_profiles = tuple(args.prcbht_profiles)
         cfg.with_prcbht = bool(args.prcbht_profiles)
-    if args.exclude:
-        known = {r.trial_id for s in splits for r in load_split(root, s)}
-        unknown = [t for t in args.exclude if t not in known]
-        if unknown:
-            raise CommandError(f"--exclude: no trial {unknown[0]!r} in {', '.join(splits)}")
-    report = run_protocol(root, cfg, splits, [Path(s) for s in args.sweep])
+    try:
+        report = run_protocol(root, cfg, splits, [Path(s) for s in args.sweep])
+    except ProtocolInputError as exc:
+        raise CommandError(str(exc)) from None
     attach_labels(report, root)
     md = report_markdown(report)
     print(md)
